@@ -1,0 +1,60 @@
+//! Scene files: strict TOML mapped onto [`SceneParams`], validated.
+//!
+//! Every error names the file; a parse error gives the line and the key, a value out of
+//! range gives the key and the allowed range.
+
+use std::path::{Path, PathBuf};
+
+use crate::sim::{InvalidParam, SceneParams};
+
+/// Why a scene file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("cannot read scene file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, or has an unknown or mistyped key.
+    #[error("scene file {path} is malformed: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The TOML parser's description, with line, column and key.
+        message: String,
+    },
+    /// A value is outside what the solver supports.
+    #[error("scene file {path}: {source}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The key, the value and the allowed range.
+        source: InvalidParam,
+    },
+}
+
+/// Parses a scene from TOML text; `path` is only used in error messages.
+pub fn parse_scene(text: &str, path: &Path) -> Result<SceneParams, SceneError> {
+    let scene: SceneParams = toml::from_str(text).map_err(|e| SceneError::Parse {
+        path: path.into(),
+        message: e.to_string().trim_end().into(),
+    })?;
+    scene.validate().map_err(|source| SceneError::Invalid {
+        path: path.into(),
+        source,
+    })?;
+    Ok(scene)
+}
+
+/// Reads, parses and validates a scene file.
+pub fn load_scene(path: impl AsRef<Path>) -> Result<SceneParams, SceneError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
+        path: path.into(),
+        source,
+    })?;
+    parse_scene(&text, path)
+}

@@ -1,0 +1,78 @@
+//! What the solver reports after every step.
+
+use std::time::Duration;
+
+/// Wall time of each stage of a step, summed over its substeps. All zero unless the
+/// world was given a [`Clock`](super::Clock).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Prediction, pump and box collision.
+    pub predict: Duration,
+    /// Cell sort, reordering and neighbour lists.
+    pub neighbours: Duration,
+    /// The density constraint iterations.
+    pub solve: Duration,
+    /// Velocity update and wall bounce.
+    pub velocity: Duration,
+    /// Vorticity confinement.
+    pub vorticity: Duration,
+    /// XSPH viscosity (and the density measurement fused with it).
+    pub viscosity: Duration,
+    /// Density measurement when viscosity is off, commit and statistics.
+    pub commit: Duration,
+}
+
+impl StageTimes {
+    /// Names and values, in stage order.
+    pub fn named(&self) -> [(&'static str, Duration); 7] {
+        [
+            ("predict", self.predict),
+            ("neighbours", self.neighbours),
+            ("solve", self.solve),
+            ("velocity", self.velocity),
+            ("vorticity", self.vorticity),
+            ("viscosity", self.viscosity),
+            ("commit", self.commit),
+        ]
+    }
+
+    /// Sum of all stages.
+    pub fn total(&self) -> Duration {
+        self.named().iter().map(|(_, d)| *d).sum()
+    }
+}
+
+/// The solver's health after one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepDiagnostics {
+    /// Index of the step just taken (0 is the first).
+    pub step: u64,
+    /// Simulated time after the step, s.
+    pub time: f64,
+    /// Particles in the scene.
+    pub particles: u32,
+    /// Rest density ρ0, kg/m³.
+    pub rest_density: f32,
+    /// Mean density at the end of the step, kg/m³.
+    pub mean_density: f32,
+    /// Largest density at the end of the step, kg/m³.
+    pub max_density: f32,
+    /// Mean compression error, `mean(max(ρ/ρ0 − 1, 0))`, %.
+    pub mean_error: f32,
+    /// Largest compression error, %.
+    pub max_error: f32,
+    /// Constraint iterations per substep (the largest over the step's substeps).
+    pub iterations: u32,
+    /// Largest particle speed, m/s.
+    pub max_speed: f32,
+    /// Kinetic energy, J.
+    pub kinetic_energy: f64,
+    /// Base pump speed applied in this step, m/s (0 when the pump is off).
+    pub pump_speed: f32,
+    /// Neighbour pairs in the last substep (each pair counted from both ends).
+    pub neighbour_pairs: u64,
+    /// Wall time per stage.
+    pub stages: StageTimes,
+    /// Wall time of the whole step.
+    pub step_time: Duration,
+}

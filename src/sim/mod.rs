@@ -1,0 +1,334 @@
+//! The pure simulation core: Position Based Fluids (Macklin & Müller 2013) in a box,
+//! with a pumped faucet. No clock (unless one is injected for profiling), no I/O, no
+//! transport: [`World::step`] is a function of the state and the inputs set before it.
+
+pub mod boundary;
+pub mod diagnostics;
+pub mod fountain;
+pub mod grid;
+pub mod kernel;
+pub mod params;
+pub mod particles;
+mod solver;
+mod viscosity;
+mod vorticity;
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use glam::Vec3A;
+
+pub use boundary::Basin;
+pub use diagnostics::{StageTimes, StepDiagnostics};
+pub use fountain::{Faucet, Pump};
+pub use grid::Grid;
+pub use kernel::Kernels;
+pub use params::{InvalidParam, SceneParams};
+pub use particles::Particles;
+
+use crate::frame::Particle;
+
+/// A source of wall time for stage profiling. The results never depend on it.
+pub trait Clock: Send + Sync {
+    /// Time since some fixed origin.
+    fn now(&self) -> Duration;
+}
+
+/// No profiling: every stage takes zero time.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoClock;
+
+impl Clock for NoClock {
+    fn now(&self) -> Duration {
+        Duration::ZERO
+    }
+}
+
+/// The process's monotonic clock.
+#[derive(Clone, Copy, Debug)]
+pub struct MonotonicClock(Instant);
+
+impl Default for MonotonicClock {
+    fn default() -> Self {
+        Self(Instant::now())
+    }
+}
+
+impl Clock for MonotonicClock {
+    fn now(&self) -> Duration {
+        self.0.elapsed()
+    }
+}
+
+/// Values derived once from the parameters.
+#[derive(Clone, Copy, Debug)]
+struct Derived {
+    kernels: Kernels,
+    basin: Basin,
+    faucet: Option<Faucet>,
+    gravity: Vec3A,
+    dt: f32,
+    mass: f32,
+    /// Particle volume at rest, `m/ρ0`: the weight of neighbour sums.
+    volume: f32,
+}
+
+impl Derived {
+    fn new(p: &SceneParams) -> Self {
+        let h = p.fluid.h();
+        let kernels = Kernels::new(h);
+        let faucet = p.fountain.enabled.then(|| {
+            let r = 0.5 * p.fountain.diameter;
+            Faucet {
+                center: p.faucet_center(),
+                radius2: r * r,
+                bottom: p.basin.min[2],
+                top: p.basin.min[2] + p.fountain.height,
+            }
+        });
+        let mass = p.fluid.particle_mass() * lattice_mass_correction(&kernels, p.fluid.spacing);
+        Self {
+            kernels,
+            basin: Basin {
+                min: p.basin.min.into(),
+                max: p.basin.max.into(),
+                restitution: p.basin.restitution,
+            },
+            faucet,
+            gravity: p.gravity.into(),
+            dt: p.time.substep_dt(),
+            mass,
+            volume: mass / p.fluid.rest_density,
+        }
+    }
+}
+
+/// `ρ0 s³ / (m Σ W)` over a lattice: the factor that puts a particle inside a block of
+/// the initial lattice exactly at rest density. Without it the lattice starts about 1 %
+/// compressed (poly6 at `h = 2s` over-counts), and with the compression-only constraint
+/// nothing pulls back the expansion that follows.
+fn lattice_mass_correction(k: &Kernels, spacing: f32) -> f32 {
+    let reach = (k.h / spacing).ceil() as i32;
+    let mut sum = 0.0f64;
+    for x in -reach..=reach {
+        for y in -reach..=reach {
+            for z in -reach..=reach {
+                let r2 = ((x * x + y * y + z * z) as f32) * spacing * spacing;
+                sum += k.poly6(r2) as f64;
+            }
+        }
+    }
+    (1.0 / (sum * (spacing as f64).powi(3))) as f32
+}
+
+/// Buffers the solver keeps across steps so the steady state allocates nothing.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    /// Predicted positions `x*`.
+    pred: Vec<Vec3A>,
+    /// The next `x*` (Jacobi iteration), and the reorder buffer for positions.
+    pred_next: Vec<Vec3A>,
+    /// The next velocities, and the reorder buffer for velocities.
+    vel_next: Vec<Vec3A>,
+    /// Reorder buffer for ids.
+    id_next: Vec<u32>,
+    /// Constraint multipliers λ.
+    lambda: Vec<f32>,
+    /// Densities of the last evaluation, kg/m³.
+    density: Vec<f32>,
+    /// Vorticity ω.
+    omega: Vec<Vec3A>,
+}
+
+/// The simulated scene: particles in a basin, and the solver that steps them.
+pub struct World {
+    params: SceneParams,
+    derived: Derived,
+    particles: Particles,
+    scratch: Scratch,
+    grid: Grid,
+    pump: Pump,
+    /// Rainbow colour of each particle, by id.
+    palette: Vec<u32>,
+    step: u64,
+    substeps_done: u64,
+    time: f64,
+    clock: Arc<dyn Clock>,
+    last: StepDiagnostics,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("scene", &self.params.name)
+            .field("particles", &self.particles.len())
+            .field("step", &self.step)
+            .finish_non_exhaustive()
+    }
+}
+
+impl World {
+    /// Builds the scene's initial state. The parameters are validated first.
+    pub fn new(params: SceneParams) -> Result<Self, InvalidParam> {
+        params.validate()?;
+        let derived = Derived::new(&params);
+        let particles = Particles::from_blocks(&params.fluid, &derived.basin);
+        let n = particles.len();
+        let grid = Grid::new(derived.basin.min, derived.basin.max, derived.kernels.h);
+        let pump = Pump {
+            speed: params.fountain.speed,
+            jitter: params.fountain.jitter,
+        };
+        let mut world = Self {
+            palette: (0..n)
+                .map(|i| rainbow(i as f32 / n.max(1) as f32))
+                .collect(),
+            params,
+            derived,
+            particles,
+            scratch: Scratch::default(),
+            grid,
+            pump,
+            step: 0,
+            substeps_done: 0,
+            time: 0.0,
+            clock: Arc::new(NoClock),
+            last: StepDiagnostics::default(),
+        };
+        world.scratch.resize(n);
+        world.measure_initial_density();
+        Ok(world)
+    }
+
+    /// Profiles the stages with `clock` (default: none, all stage times zero).
+    pub fn with_clock(mut self, clock: Arc<dyn Clock>) -> Self {
+        self.clock = clock;
+        self
+    }
+
+    /// Returns to the initial state (same parameters, same seed; the pump setting too).
+    pub fn reset(&mut self) {
+        let clock = self.clock.clone();
+        *self = World::new(self.params.clone())
+            .expect("parameters were validated")
+            .with_clock(clock);
+    }
+
+    /// The scene's parameters.
+    pub fn params(&self) -> &SceneParams {
+        &self.params
+    }
+
+    /// The particles, in the solver's current (cell) order.
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// Whether the scene has no particles.
+    pub fn is_empty(&self) -> bool {
+        self.particles.len() == 0
+    }
+
+    /// Steps taken so far.
+    pub fn steps_taken(&self) -> u64 {
+        self.step
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Diagnostics of the last step (before the first step: the initial densities).
+    pub fn diagnostics(&self) -> &StepDiagnostics {
+        &self.last
+    }
+
+    /// The pump setting the next step will use.
+    pub fn pump(&self) -> Pump {
+        self.pump
+    }
+
+    /// Sets the pump for the following steps. A setting outside `0..=200 m/s` (or not a
+    /// number) is refused and the state is unchanged.
+    pub fn set_pump(&mut self, pump: Pump) -> Result<(), InvalidParam> {
+        params::check_pump(pump.speed, pump.jitter)?;
+        self.pump = pump;
+        Ok(())
+    }
+
+    /// Sets the constraint iterations per substep (the cap, with a target error).
+    pub fn set_iterations(&mut self, iterations: u32) -> Result<(), InvalidParam> {
+        self.params.solver.iterations = params::check_iterations(iterations)?;
+        Ok(())
+    }
+
+    /// Positions in particle-id order.
+    pub fn positions_by_id(&self) -> Vec<Vec3A> {
+        let mut out = vec![Vec3A::ZERO; self.len()];
+        for (p, &id) in self.particles.pos.iter().zip(&self.particles.id) {
+            out[id as usize] = *p;
+        }
+        out
+    }
+
+    /// Writes every particle, in id order, into `out` (which must hold [`World::len`]
+    /// elements): the one write that fills a frame, a point cloud or a shared-memory
+    /// sample.
+    pub fn write_particles(&self, out: &mut [Particle]) {
+        assert_eq!(
+            out.len(),
+            self.len(),
+            "output holds {} particles, world has {}",
+            out.len(),
+            self.len()
+        );
+        let p = &self.particles;
+        for k in 0..p.len() {
+            let id = p.id[k] as usize;
+            let (x, v) = (p.pos[k], p.vel[k]);
+            out[id] = Particle {
+                x: x.x,
+                y: x.y,
+                z: x.z,
+                density: self.scratch.density[k],
+                vx: v.x,
+                vy: v.y,
+                vz: v.z,
+                rgb: self.palette[id],
+            };
+        }
+    }
+}
+
+impl Scratch {
+    fn resize(&mut self, n: usize) {
+        self.pred.resize(n, Vec3A::ZERO);
+        self.pred_next.resize(n, Vec3A::ZERO);
+        self.vel_next.resize(n, Vec3A::ZERO);
+        self.id_next.resize(n, 0);
+        self.lambda.resize(n, 0.0);
+        self.density.resize(n, 0.0);
+        self.omega.resize(n, Vec3A::ZERO);
+    }
+}
+
+/// A rainbow hue for `t` in `[0, 1]` (red → violet), packed `0x00RRGGBB`.
+pub fn rainbow(t: f32) -> u32 {
+    let h = (t.clamp(0.0, 1.0) * 5.0).min(4.999_999); // five segments: red .. violet
+    let f = h.fract();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, f, 0.0),
+        1 => (1.0 - f, 1.0, 0.0),
+        2 => (0.0, 1.0, f),
+        3 => (0.0, 1.0 - f, 1.0),
+        _ => (f * 0.5, 0.0, 1.0),
+    };
+    let q = |c: f32| (c * 255.0).round() as u32;
+    (q(r) << 16) | (q(g) << 8) | q(b)
+}

@@ -1,0 +1,535 @@
+//! Scene parameters: one struct per concern, each with documented defaults.
+//!
+//! Every struct derives `Deserialize` with `deny_unknown_fields`, so a scene file
+//! (see `config/`) maps onto them one table per struct. [`SceneParams::validate`]
+//! checks every value against its allowed range and names the offending key.
+
+use serde::{Deserialize, Serialize};
+
+/// A value outside the range the solver supports.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("`{key}` = {value} is out of range: allowed {allowed}")]
+pub struct InvalidParam {
+    /// Dotted key as written in the scene file, e.g. `solver.iterations`.
+    pub key: String,
+    /// The value that was given, printed.
+    pub value: String,
+    /// The allowed range, in words.
+    pub allowed: String,
+}
+
+/// The whole scene: what a scene file describes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneParams {
+    /// Human-readable scene name (default: `"unnamed"`).
+    pub name: String,
+    /// Seed of every random choice the scene makes, i.e. the pump's jitter (default: `1`).
+    pub seed: u64,
+    /// Gravity, m/s², z up (default: `[0, 0, -9.81]`).
+    pub gravity: [f32; 3],
+    /// Time stepping.
+    pub time: TimeParams,
+    /// The box of six planes that holds the water.
+    pub basin: BasinParams,
+    /// The fluid and where it starts.
+    pub fluid: FluidParams,
+    /// The density constraint solver.
+    pub solver: SolverParams,
+    /// Tensile-instability correction `s_corr`.
+    pub tensile: TensileParams,
+    /// Vorticity confinement.
+    pub vorticity: VorticityParams,
+    /// XSPH viscosity.
+    pub viscosity: ViscosityParams,
+    /// The faucet at the centre of the basin floor.
+    pub fountain: FountainParams,
+}
+
+impl Default for SceneParams {
+    fn default() -> Self {
+        Self {
+            name: "unnamed".into(),
+            seed: 1,
+            gravity: [0.0, 0.0, -9.81],
+            time: TimeParams::default(),
+            basin: BasinParams::default(),
+            fluid: FluidParams::default(),
+            solver: SolverParams::default(),
+            tensile: TensileParams::default(),
+            vorticity: VorticityParams::default(),
+            viscosity: ViscosityParams::default(),
+            fountain: FountainParams::default(),
+        }
+    }
+}
+
+/// Time stepping: a step advances the scene by `dt`, in `substeps` equal solver substeps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeParams {
+    /// Simulated seconds per step, i.e. per published frame (default: `1/60`).
+    pub dt: f32,
+    /// Solver substeps per step (default: `4`). PBF at this resolution needs a substep of
+    /// about 5 ms or less; `1/60 s` in one substep blows up.
+    pub substeps: u32,
+}
+
+impl Default for TimeParams {
+    fn default() -> Self {
+        Self {
+            dt: 1.0 / 60.0,
+            substeps: 4,
+        }
+    }
+}
+
+impl TimeParams {
+    /// Length of one substep, seconds.
+    pub fn substep_dt(&self) -> f32 {
+        self.dt / self.substeps as f32
+    }
+}
+
+/// The box of six axis-aligned planes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BasinParams {
+    /// Lower corner, m (default: `[0, 0, 0]`).
+    pub min: [f32; 3],
+    /// Upper corner, m (default: the paper's basin, `[9.45, 5.85, 12]`).
+    pub max: [f32; 3],
+    /// Fraction of the normal speed kept when a particle hits a wall, `0..=1`
+    /// (default: `0.3`).
+    pub restitution: f32,
+}
+
+impl Default for BasinParams {
+    fn default() -> Self {
+        Self {
+            min: [0.0; 3],
+            max: [9.45, 5.85, 12.0],
+            restitution: 0.3,
+        }
+    }
+}
+
+/// The fluid: its discretisation, and the blocks of water it starts as.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FluidParams {
+    /// Initial distance between particles, m (default: `0.1`, so a unit cube holds 1000).
+    pub spacing: f32,
+    /// Rest density ρ0, kg/m³ (default: `1000`). A particle's mass is `ρ0 · spacing³`.
+    pub rest_density: f32,
+    /// Kernel radius `h` in multiples of `spacing` (default: `2`, about 30 neighbours).
+    pub kernel_radius: f32,
+    /// Axis-aligned blocks filled with particles on a lattice of `spacing` (default: none).
+    pub blocks: Vec<Block>,
+}
+
+impl Default for FluidParams {
+    fn default() -> Self {
+        Self {
+            spacing: 0.1,
+            rest_density: 1000.0,
+            kernel_radius: 2.0,
+            blocks: Vec::new(),
+        }
+    }
+}
+
+impl FluidParams {
+    /// Kernel radius `h`, m.
+    pub fn h(&self) -> f32 {
+        self.kernel_radius * self.spacing
+    }
+
+    /// Mass of one particle, kg.
+    pub fn particle_mass(&self) -> f32 {
+        self.rest_density * self.spacing.powi(3)
+    }
+}
+
+/// A block of water: the lattice points `min + (i + ½)·spacing` inside `[min, max]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Block {
+    /// Lower corner, m.
+    pub min: [f32; 3],
+    /// Upper corner, m.
+    pub max: [f32; 3],
+}
+
+/// The iterative density constraint solver.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverParams {
+    /// Constraint iterations per substep (default: `4`); `2-3` for speed, `8+` for
+    /// stiff water. With `target_error` set, this is the cap instead.
+    pub iterations: u32,
+    /// Stop iterating once the mean density error is at most this, % (default: none,
+    /// always run `iterations`). At least one iteration always runs.
+    pub target_error: Option<f32>,
+    /// Relaxation ε of the constraint denominator, 1/m² (default: `100`). Larger is softer
+    /// and more stable; smaller is stiffer. Measured on the falling cube at 4 iterations:
+    /// `10` pulls surface particles in at 20 m/s in the first frame, `1000` lets the
+    /// mean compression reach 1.4 %; `100` settles at 0.1 %.
+    pub relaxation: f32,
+    /// Largest density deficit the constraint pulls back, as a fraction of ρ0:
+    /// `C = max(ρ/ρ0 − 1, −tension_limit)`, `0..=1` (default: `0.01`). `0` pushes apart
+    /// only: nothing then balances `s_corr`'s repulsion and a falling block swells into
+    /// a cloud (ρ 467 after 20 frames). `1` is Macklin & Müller's unclamped constraint:
+    /// the surface holds the water so hard that a 10 m/s jet never leaves the pool.
+    /// `0.01` keeps the block at ρ0 (989 after 20 frames) and the jet at 8 m.
+    pub tension_limit: f32,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Self {
+            iterations: 4,
+            target_error: None,
+            relaxation: 100.0,
+            tension_limit: 0.01,
+        }
+    }
+}
+
+/// Artificial pressure against tensile instability (Monaghan 2000; Macklin & Müller 2013
+/// eq. 13): `s_corr = −k (W(r)/W(Δq))ⁿ`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TensileParams {
+    /// Apply `s_corr` (default: `true`).
+    pub enabled: bool,
+    /// Strength `k` (default: `0.001`; `0.1` blows up at this resolution).
+    pub k: f32,
+    /// Exponent `n` (default: `4`).
+    pub n: u32,
+    /// `|Δq|` as a fraction of `h` (default: `0.2`).
+    pub delta_q: f32,
+}
+
+impl Default for TensileParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            k: 0.001,
+            n: 4,
+            delta_q: 0.2,
+        }
+    }
+}
+
+/// Vorticity confinement (Fedkiw et al. 2001), which returns the energy PBF damps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VorticityParams {
+    /// Apply vorticity confinement (default: `true`).
+    pub enabled: bool,
+    /// Strength ε_vort, in the paper's units, `0..=1` (default: `0.002`).
+    pub epsilon: f32,
+}
+
+impl Default for VorticityParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            epsilon: 0.002,
+        }
+    }
+}
+
+/// XSPH viscosity (Schechter & Bridson 2012): `v_i += c Σ_j (v_j − v_i) W_ij m/ρ0`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ViscosityParams {
+    /// Apply XSPH viscosity (default: `true`).
+    pub enabled: bool,
+    /// Coefficient `c`, dimensionless, `0..=1` (default: `0.001`).
+    pub c: f32,
+}
+
+impl Default for ViscosityParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            c: 0.001,
+        }
+    }
+}
+
+/// The faucet: a vertical cylinder standing on the basin floor. A particle inside it
+/// gets the pump speed upward, plus a random variation: `speed + jitter · rand()`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FountainParams {
+    /// Run the pump (default: `false`).
+    pub enabled: bool,
+    /// Centre of the faucet on the floor, `[x, y]` in m (default: the floor's centre).
+    pub center: Option<[f32; 2]>,
+    /// Diameter of the faucet, m (default: `0.15`, the paper's).
+    pub diameter: f32,
+    /// Height of the faucet region above the floor, m (default: `0.3`).
+    pub height: f32,
+    /// Base exit speed, m/s, `0..=200` (default: `10`).
+    pub speed: f32,
+    /// Amplitude of the uniform random variation added to `speed`, m/s (default: `5`).
+    pub jitter: f32,
+}
+
+impl Default for FountainParams {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            center: None,
+            diameter: 0.15,
+            height: 0.3,
+            speed: 10.0,
+            jitter: 5.0,
+        }
+    }
+}
+
+/// Largest grid the neighbour search may allocate, in cells.
+pub const MAX_GRID_CELLS: u64 = 1 << 26;
+/// Most constraint iterations a substep may run.
+pub const MAX_ITERATIONS: u32 = 1000;
+/// Largest pump speed a scene or a command may ask for, m/s.
+pub const MAX_PUMP_SPEED: f32 = 200.0;
+
+/// Checks one value against a range and says which key broke it.
+fn check<T: PartialOrd + std::fmt::Display>(
+    key: &str,
+    value: T,
+    ok: bool,
+    allowed: &str,
+) -> Result<T, InvalidParam> {
+    if ok {
+        Ok(value)
+    } else {
+        Err(InvalidParam {
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        })
+    }
+}
+
+fn finite_vec(key: &str, v: [f32; 3]) -> Result<(), InvalidParam> {
+    let ok = v.iter().all(|c| c.is_finite());
+    check(key, format!("{v:?}"), ok, "finite numbers").map(|_| ())
+}
+
+impl SceneParams {
+    /// Checks every value against the range the solver supports.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        finite_vec("gravity", self.gravity)?;
+        let g = self.gravity;
+        check(
+            "gravity",
+            format!("{g:?}"),
+            g.iter().all(|c| c.abs() <= 1000.0),
+            "|g| ≤ 1000 m/s² per axis",
+        )?;
+
+        let t = &self.time;
+        check(
+            "time.dt",
+            t.dt,
+            t.dt.is_finite() && t.dt > 0.0 && t.dt <= 0.1,
+            "0 < dt ≤ 0.1 s",
+        )?;
+        check(
+            "time.substeps",
+            t.substeps,
+            (1..=1000).contains(&t.substeps),
+            "1..=1000",
+        )?;
+        check(
+            "time.dt",
+            t.substep_dt(),
+            t.substep_dt() >= 1e-6,
+            "dt/substeps ≥ 1e-6 s",
+        )?;
+
+        let b = &self.basin;
+        finite_vec("basin.min", b.min)?;
+        finite_vec("basin.max", b.max)?;
+        let ordered = (0..3).all(|a| b.max[a] > b.min[a]);
+        check(
+            "basin.max",
+            format!("{:?}", b.max),
+            ordered,
+            "greater than basin.min on every axis",
+        )?;
+        let r = b.restitution;
+        check("basin.restitution", r, (0.0..=1.0).contains(&r), "0..=1")?;
+
+        let f = &self.fluid;
+        check(
+            "fluid.spacing",
+            f.spacing,
+            f.spacing.is_finite() && f.spacing >= 1e-3 && f.spacing <= 10.0,
+            "0.001..=10 m",
+        )?;
+        let rho = f.rest_density;
+        check(
+            "fluid.rest_density",
+            rho,
+            rho.is_finite() && (1.0..=1e5).contains(&rho),
+            "1..=100000 kg/m³",
+        )?;
+        let kr = f.kernel_radius;
+        check(
+            "fluid.kernel_radius",
+            kr,
+            kr.is_finite() && (1.0..=4.0).contains(&kr),
+            "1..=4 (multiples of spacing)",
+        )?;
+        for (i, blk) in f.blocks.iter().enumerate() {
+            finite_vec(&format!("fluid.blocks[{i}].min"), blk.min)?;
+            finite_vec(&format!("fluid.blocks[{i}].max"), blk.max)?;
+            let ok = (0..3).all(|a| blk.max[a] >= blk.min[a]);
+            check(
+                &format!("fluid.blocks[{i}].max"),
+                format!("{:?}", blk.max),
+                ok,
+                "at least fluid.blocks.min on every axis",
+            )?;
+        }
+        let cells: u64 = (0..3)
+            .map(|a| (((b.max[a] - b.min[a]) / f.h()).ceil() as u64).max(1))
+            .product();
+        check(
+            "fluid.spacing",
+            f.spacing,
+            cells <= MAX_GRID_CELLS,
+            &format!("a grid of at most {MAX_GRID_CELLS} cells of size h over the basin"),
+        )?;
+
+        let s = &self.solver;
+        check_iterations(s.iterations).map_err(|mut e| {
+            e.key = "solver.iterations".into();
+            e
+        })?;
+        if let Some(e) = s.target_error {
+            check(
+                "solver.target_error",
+                e,
+                e.is_finite() && e > 0.0 && e <= 100.0,
+                "0 < target_error ≤ 100 %",
+            )?;
+        }
+        check(
+            "solver.tension_limit",
+            s.tension_limit,
+            (0.0..=1.0).contains(&s.tension_limit),
+            "0..=1",
+        )?;
+        let eps = s.relaxation;
+        check(
+            "solver.relaxation",
+            eps,
+            eps.is_finite() && eps > 0.0 && eps <= 1e9,
+            "0 < relaxation ≤ 1e9",
+        )?;
+
+        let te = &self.tensile;
+        check(
+            "tensile.k",
+            te.k,
+            te.k.is_finite() && (0.0..=0.1).contains(&te.k),
+            "0..=0.1",
+        )?;
+        check("tensile.n", te.n, (1..=8).contains(&te.n), "1..=8")?;
+        check(
+            "tensile.delta_q",
+            te.delta_q,
+            te.delta_q.is_finite() && te.delta_q > 0.0 && te.delta_q < 1.0,
+            "0 < delta_q < 1 (fraction of h)",
+        )?;
+
+        let v = &self.vorticity;
+        check(
+            "vorticity.epsilon",
+            v.epsilon,
+            v.epsilon.is_finite() && (0.0..=1.0).contains(&v.epsilon),
+            "0..=1",
+        )?;
+        let vi = &self.viscosity;
+        check(
+            "viscosity.c",
+            vi.c,
+            vi.c.is_finite() && (0.0..=1.0).contains(&vi.c),
+            "0..=1",
+        )?;
+
+        let p = &self.fountain;
+        if let Some(c) = p.center {
+            let ok = c.iter().all(|v| v.is_finite());
+            check("fountain.center", format!("{c:?}"), ok, "finite numbers")?;
+        }
+        check(
+            "fountain.diameter",
+            p.diameter,
+            p.diameter.is_finite() && p.diameter > 0.0,
+            "greater than 0 m",
+        )?;
+        check(
+            "fountain.height",
+            p.height,
+            p.height.is_finite() && p.height > 0.0,
+            "greater than 0 m",
+        )?;
+        check_pump(p.speed, p.jitter).map_err(|mut e| {
+            e.key = format!("fountain.{}", e.key);
+            e
+        })?;
+        Ok(())
+    }
+
+    /// Centre of the faucet on the floor, `[x, y]`.
+    pub fn faucet_center(&self) -> [f32; 2] {
+        self.fountain.center.unwrap_or([
+            0.5 * (self.basin.min[0] + self.basin.max[0]),
+            0.5 * (self.basin.min[1] + self.basin.max[1]),
+        ])
+    }
+}
+
+/// Validates a constraint iteration count.
+pub fn check_iterations(iterations: u32) -> Result<u32, InvalidParam> {
+    check(
+        "iterations",
+        iterations,
+        (1..=MAX_ITERATIONS).contains(&iterations),
+        &format!("1..={MAX_ITERATIONS}"),
+    )
+}
+
+/// Validates a pump setting: the one check that scene files, ROS 2 and shared-memory
+/// commands all go through.
+pub fn check_pump(speed: f32, jitter: f32) -> Result<(), InvalidParam> {
+    let range = format!("0..={MAX_PUMP_SPEED} m/s");
+    check(
+        "speed",
+        speed,
+        speed.is_finite() && (0.0..=MAX_PUMP_SPEED).contains(&speed),
+        &range,
+    )?;
+    check(
+        "jitter",
+        jitter,
+        jitter.is_finite() && (0.0..=MAX_PUMP_SPEED).contains(&jitter),
+        &range,
+    )?;
+    check(
+        "speed",
+        speed + jitter,
+        speed + jitter <= MAX_PUMP_SPEED,
+        &format!("speed + jitter ≤ {MAX_PUMP_SPEED} m/s"),
+    )?;
+    Ok(())
+}

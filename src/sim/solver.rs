@@ -1,0 +1,420 @@
+//! The PBF step (Macklin & Müller 2013, Algorithm 1) as a list of named stages.
+//!
+//! Every stage is a Jacobi sweep: particle `i` reads the previous arrays and writes only
+//! its own slot of a new one, in a fixed neighbour order. So each result is the same
+//! whatever the thread count; the few reductions are summed sequentially.
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+use super::fountain::unit_random;
+use super::grid::{BLOCK, NeighbourBlock};
+use super::{StageTimes, StepDiagnostics, World, viscosity, vorticity};
+
+/// Runs `f(i, neighbours of i, &mut out[i])` for every particle, in parallel over the
+/// neighbour blocks.
+pub(super) fn per_particle<T: Send>(
+    blocks: &[NeighbourBlock],
+    out: &mut [T],
+    f: impl Fn(usize, &[u32], &mut T) + Sync,
+) {
+    out.par_chunks_mut(BLOCK)
+        .zip(blocks.par_iter())
+        .enumerate()
+        .for_each(|(b, (chunk, block))| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                f(b * BLOCK + k, block.of(k), o);
+            }
+        });
+}
+
+/// [`per_particle`] with two outputs per particle.
+pub(super) fn per_particle2<T: Send, U: Send>(
+    blocks: &[NeighbourBlock],
+    out: &mut [T],
+    out2: &mut [U],
+    f: impl Fn(usize, &[u32], &mut T, &mut U) + Sync,
+) {
+    out.par_chunks_mut(BLOCK)
+        .zip(out2.par_chunks_mut(BLOCK))
+        .zip(blocks.par_iter())
+        .enumerate()
+        .for_each(|(b, ((chunk, chunk2), block))| {
+            for (k, (o, o2)) in chunk.iter_mut().zip(chunk2.iter_mut()).enumerate() {
+                f(b * BLOCK + k, block.of(k), o, o2);
+            }
+        });
+}
+
+impl World {
+    /// Advances the scene by one step (`time.dt`, in `time.substeps` substeps) and
+    /// returns its diagnostics.
+    pub fn step(&mut self) -> &StepDiagnostics {
+        let start = self.clock.now();
+        let mut times = StageTimes::default();
+        let mut iterations = 0;
+        let substeps = self.params.time.substeps;
+        for s in 0..substeps {
+            iterations = iterations.max(self.substep(s + 1 == substeps, &mut times));
+        }
+        self.time += self.params.time.dt as f64;
+        let t = self.clock.now();
+        self.last = self.statistics(iterations, times);
+        self.last.stages.commit += self.clock.now() - t;
+        self.last.step_time = self.clock.now() - start;
+        self.step += 1;
+        &self.last
+    }
+
+    /// One solver substep; returns the constraint iterations it ran.
+    fn substep(&mut self, last: bool, times: &mut StageTimes) -> u32 {
+        let clock = self.clock.clone();
+        let mut lap = clock.now();
+        let mut mark = |slot: &mut std::time::Duration| {
+            let now = clock.now();
+            *slot += now - lap;
+            lap = now;
+        };
+
+        self.predict();
+        mark(&mut times.predict);
+        self.find_neighbours();
+        mark(&mut times.neighbours);
+        let iterations = self.solve_density();
+        mark(&mut times.solve);
+        self.update_velocities();
+        mark(&mut times.velocity);
+        if self.params.vorticity.enabled {
+            self.apply_vorticity();
+            mark(&mut times.vorticity);
+        }
+        if self.params.viscosity.enabled {
+            self.apply_viscosity();
+            mark(&mut times.viscosity);
+        } else if last {
+            self.measure_density();
+        }
+        self.commit();
+        mark(&mut times.commit);
+        self.substeps_done += 1;
+        iterations
+    }
+
+    /// Explicit Euler: gravity (or the pump inside the faucet), `x* = x + dt·v`, and the
+    /// walls.
+    fn predict(&mut self) {
+        let d = self.derived;
+        let (seed, substep, pump) = (self.params.seed, self.substeps_done, self.pump);
+        let p = &mut self.particles;
+        self.scratch
+            .pred
+            .par_iter_mut()
+            .zip(p.vel.par_iter_mut())
+            .zip(p.pos.par_iter().zip(p.id.par_iter()))
+            .with_min_len(BLOCK)
+            .for_each(|((pred, v), (&x, &id))| {
+                let mut vel = *v + d.dt * d.gravity;
+                if let Some(f) = &d.faucet
+                    && f.contains(x)
+                {
+                    let speed = pump.speed + pump.jitter * unit_random(seed, substep, id);
+                    vel = Vec3A::new(0.0, 0.0, speed);
+                }
+                *v = vel;
+                *pred = d.basin.clamp(x + d.dt * vel);
+            });
+    }
+
+    /// Sorts the particles by cell, reorders every array to match, and lists neighbours.
+    fn find_neighbours(&mut self) {
+        let perm = self.grid.sort(&self.scratch.pred);
+        let p = &mut self.particles;
+        let s = &mut self.scratch;
+        gather(perm, &p.pos, &mut s.pred_next);
+        std::mem::swap(&mut p.pos, &mut s.pred_next);
+        gather(perm, &s.pred, &mut s.pred_next);
+        std::mem::swap(&mut s.pred, &mut s.pred_next);
+        gather(perm, &p.vel, &mut s.vel_next);
+        std::mem::swap(&mut p.vel, &mut s.vel_next);
+        gather(perm, &p.id, &mut s.id_next);
+        std::mem::swap(&mut p.id, &mut s.id_next);
+        self.grid.build_neighbours(&self.scratch.pred);
+    }
+
+    /// The density constraint, iterated; returns how many iterations ran.
+    fn solve_density(&mut self) -> u32 {
+        let cap = self.params.solver.iterations;
+        let target = self.params.solver.target_error;
+        let mut done = 0;
+        while done < cap {
+            self.compute_lambda();
+            done += 1;
+            if let Some(target) = target
+                && mean_error(&self.scratch.density, self.params.fluid.rest_density) <= target
+            {
+                break;
+            }
+            if self.params.tensile.enabled {
+                self.apply_corrections::<true>();
+            } else {
+                self.apply_corrections::<false>();
+            }
+        }
+        done
+    }
+
+    /// `ρ_i`, `C_i` and `λ_i = −C_i / (Σ_k |∇_k C_i|² + ε)` for every particle.
+    fn compute_lambda(&mut self) {
+        let d = self.derived;
+        let k = d.kernels;
+        let rho0 = self.params.fluid.rest_density;
+        let (eps, c_min) = (
+            self.params.solver.relaxation,
+            -self.params.solver.tension_limit,
+        );
+        let s = &mut self.scratch;
+        let pred = &s.pred;
+        // The kernels' constants are factored out of the sums: the loop accumulates
+        // (h² − r²)³ for poly6 and (h − r)²/r · r for the spiky gradient.
+        let rho_scale = d.mass * k.poly6_coefficient();
+        let grad_scale = d.volume * k.spiky_grad_coefficient();
+        let h6 = k.h2 * k.h2 * k.h2;
+        per_particle2(
+            self.grid.blocks(),
+            &mut s.lambda,
+            &mut s.density,
+            |i, nbrs, lambda, density| {
+                let xi = pred[i];
+                let (mut w, mut gx, mut gy, mut gz, mut g2) = (h6, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+                for &j in nbrs {
+                    let xj = pred[j as usize];
+                    let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
+                    let r2 = dx * dx + dy * dy + dz * dz;
+                    if r2 < k.h2 {
+                        let q = k.h2 - r2;
+                        w += q * q * q;
+                        if r2 > 0.0 {
+                            let r = r2.sqrt();
+                            let hr = k.h - r;
+                            let f = hr * hr / r;
+                            gx += f * dx;
+                            gy += f * dy;
+                            gz += f * dz;
+                            g2 += hr * hr * hr * hr;
+                        }
+                    }
+                }
+                let rho = rho_scale * w;
+                let c = (rho / rho0 - 1.0).max(c_min);
+                let grad2 = grad_scale * grad_scale * (g2 + gx * gx + gy * gy + gz * gz);
+                *lambda = -c / (grad2 + eps);
+                *density = rho;
+            },
+        );
+    }
+
+    /// `Δp_i = (m/ρ0) Σ_j (λ_i + λ_j + s_corr) ∇W_spiky`, stopped at the walls.
+    fn apply_corrections<const TENSILE: bool>(&mut self) {
+        let d = self.derived;
+        let k = d.kernels;
+        let te = &self.params.tensile;
+        // s_corr = −k (W(r)/W(Δq))ⁿ = −k ((h² − r²)³ / (h² − Δq²)³)ⁿ
+        let dq2 = (te.delta_q * k.h).powi(2);
+        let inv_q_dq = 1.0 / (k.h2 - dq2).powi(3);
+        let (corr_k, corr_n) = (te.k, te.n);
+        let scale = d.volume * k.spiky_grad_coefficient();
+        let s = &mut self.scratch;
+        let (pred, lambda) = (&s.pred, &s.lambda);
+        per_particle(self.grid.blocks(), &mut s.pred_next, |i, nbrs, out| {
+            let xi = pred[i];
+            let li = lambda[i];
+            let (mut px, mut py, mut pz) = (0.0f32, 0.0f32, 0.0f32);
+            for &j in nbrs {
+                let j = j as usize;
+                let xj = pred[j];
+                let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
+                let r2 = dx * dx + dy * dy + dz * dz;
+                if r2 < k.h2 && r2 > 0.0 {
+                    let mut coeff = li + lambda[j];
+                    if TENSILE {
+                        let q = k.h2 - r2;
+                        // The floor keeps x⁴ out of the subnormal range near r = h, where
+                        // it would cost ~100 cycles a pair and change nothing (k·1e-36).
+                        let x = (q * q * q * inv_q_dq).max(1e-9);
+                        coeff -= corr_k * pow_n(x, corr_n);
+                    }
+                    let r = r2.sqrt();
+                    let hr = k.h - r;
+                    let f = coeff * hr * hr / r;
+                    px += f * dx;
+                    py += f * dy;
+                    pz += f * dz;
+                }
+            }
+            *out = d.basin.clamp(xi + scale * Vec3A::new(px, py, pz));
+        });
+        std::mem::swap(&mut s.pred, &mut s.pred_next);
+    }
+
+    /// `v = (x* − x)/dt`, with the bounce off any wall a particle touches.
+    fn update_velocities(&mut self) {
+        let d = self.derived;
+        let inv_dt = 1.0 / d.dt;
+        let p = &mut self.particles;
+        p.vel
+            .par_iter_mut()
+            .zip(self.scratch.pred.par_iter().zip(p.pos.par_iter()))
+            .with_min_len(BLOCK)
+            .for_each(|(v, (&pred, &x))| *v = d.basin.reflect(pred, (pred - x) * inv_dt));
+    }
+
+    /// Vorticity confinement: `ω_i`, then `v_i += dt ε (N × ω_i)`.
+    fn apply_vorticity(&mut self) {
+        let d = self.derived;
+        let eps = self.params.vorticity.epsilon;
+        let s = &mut self.scratch;
+        let blocks = self.grid.blocks();
+        let (pred, vel) = (&s.pred, &self.particles.vel);
+        per_particle(blocks, &mut s.omega, |i, nbrs, omega| {
+            *omega = vorticity::curl(&d.kernels, d.volume, pred, vel, i, nbrs);
+        });
+        let omega = &s.omega;
+        per_particle(blocks, &mut s.vel_next, |i, nbrs, v| {
+            let f = vorticity::confinement(&d.kernels, d.volume, eps, pred, omega, i, nbrs);
+            *v = vel[i] + d.dt * f;
+        });
+        std::mem::swap(&mut self.particles.vel, &mut s.vel_next);
+    }
+
+    /// XSPH viscosity, fused with the density measurement at the final positions.
+    fn apply_viscosity(&mut self) {
+        let d = self.derived;
+        let c = self.params.viscosity.c;
+        let s = &mut self.scratch;
+        let (pred, vel) = (&s.pred, &self.particles.vel);
+        per_particle2(
+            self.grid.blocks(),
+            &mut s.vel_next,
+            &mut s.density,
+            |i, nbrs, v, rho| {
+                (*v, *rho) = viscosity::xsph(&d.kernels, d.mass, d.volume, c, pred, vel, i, nbrs);
+            },
+        );
+        std::mem::swap(&mut self.particles.vel, &mut s.vel_next);
+    }
+
+    /// Densities at the final positions, for the diagnostics and the frame.
+    fn measure_density(&mut self) {
+        let d = self.derived;
+        let s = &mut self.scratch;
+        let pred = &s.pred;
+        per_particle(self.grid.blocks(), &mut s.density, |i, nbrs, rho| {
+            *rho = density_at(&d.kernels, d.mass, pred, i, nbrs);
+        });
+    }
+
+    /// `x = x*`.
+    fn commit(&mut self) {
+        std::mem::swap(&mut self.particles.pos, &mut self.scratch.pred);
+    }
+
+    /// Densities of the initial state, so that the diagnostics before the first step
+    /// (and a frame of step 0) say something true.
+    pub(super) fn measure_initial_density(&mut self) {
+        self.scratch.pred.copy_from_slice(&self.particles.pos);
+        self.find_neighbours();
+        self.measure_density();
+        self.last = self.statistics(0, StageTimes::default());
+    }
+
+    fn statistics(&self, iterations: u32, stages: StageTimes) -> StepDiagnostics {
+        let rho0 = self.params.fluid.rest_density;
+        let density = &self.scratch.density;
+        let n = density.len();
+        let (mut sum_rho, mut max_rho, mut sum_err, mut max_err) = (0.0f64, 0.0f32, 0.0f64, 0.0f32);
+        for &rho in density {
+            sum_rho += rho as f64;
+            max_rho = max_rho.max(rho);
+            let e = (rho / rho0 - 1.0).max(0.0);
+            sum_err += e as f64;
+            max_err = max_err.max(e);
+        }
+        let (mut v2_sum, mut v2_max) = (0.0f64, 0.0f32);
+        for v in &self.particles.vel {
+            let v2 = v.length_squared();
+            v2_sum += v2 as f64;
+            v2_max = v2_max.max(v2);
+        }
+        let mean = |sum: f64| if n == 0 { 0.0 } else { (sum / n as f64) as f32 };
+        StepDiagnostics {
+            step: self.step,
+            time: self.time,
+            particles: n as u32,
+            rest_density: rho0,
+            mean_density: mean(sum_rho),
+            max_density: max_rho,
+            mean_error: 100.0 * mean(sum_err),
+            max_error: 100.0 * max_err,
+            iterations,
+            max_speed: v2_max.sqrt(),
+            kinetic_energy: 0.5 * self.derived.mass as f64 * v2_sum,
+            pump_speed: if self.derived.faucet.is_some() {
+                self.pump.speed
+            } else {
+                0.0
+            },
+            neighbour_pairs: self.grid.blocks().iter().map(|b| b.pairs() as u64).sum(),
+            stages,
+            step_time: Default::default(),
+        }
+    }
+}
+
+/// `ρ_i = m (W(0) + Σ_j W(x_i − x_j))`.
+#[inline(always)]
+pub(super) fn density_at(
+    k: &super::Kernels,
+    mass: f32,
+    pos: &[Vec3A],
+    i: usize,
+    nbrs: &[u32],
+) -> f32 {
+    let xi = pos[i];
+    let mut w = k.poly6(0.0);
+    for &j in nbrs {
+        w += k.poly6((xi - pos[j as usize]).length_squared());
+    }
+    mass * w
+}
+
+/// `x^n` for the small integer exponents of `s_corr`, without a call for `n = 4`.
+#[inline(always)]
+fn pow_n(x: f32, n: u32) -> f32 {
+    match n {
+        4 => {
+            let x2 = x * x;
+            x2 * x2
+        }
+        _ => x.powi(n as i32),
+    }
+}
+
+/// Mean compression error of `density`, %.
+fn mean_error(density: &[f32], rho0: f32) -> f32 {
+    if density.is_empty() {
+        return 0.0;
+    }
+    let sum: f64 = density
+        .iter()
+        .map(|&rho| (rho / rho0 - 1.0).max(0.0) as f64)
+        .sum();
+    (100.0 * sum / density.len() as f64) as f32
+}
+
+/// `out[k] = src[perm[k]]`.
+fn gather<T: Copy + Send + Sync>(perm: &[u32], src: &[T], out: &mut [T]) {
+    out.par_iter_mut()
+        .zip(perm.par_iter())
+        .with_min_len(4096)
+        .for_each(|(o, &p)| *o = src[p as usize]);
+}

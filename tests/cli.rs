@@ -1,0 +1,170 @@
+//! `fountain simulate` as a user runs it: outputs, determinism across thread counts, and
+//! clear errors for bad flags and files.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn fountain(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fountain"))
+        .args(args)
+        .output()
+        .expect("run fountain")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("fountain-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn simulate_writes_the_documented_csv_and_positions() {
+    let (csv, pos) = (tmp("d.csv"), tmp("p.bin"));
+    let out = fountain(&[
+        "simulate",
+        "--scene",
+        "config/small.toml",
+        "--steps",
+        "5",
+        "--quiet",
+        "--diagnostics",
+        csv.to_str().unwrap(),
+        "--positions",
+        pos.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines[0],
+        "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms"
+    );
+    assert_eq!(lines.len(), 6);
+    for (k, line) in lines[1..].iter().enumerate() {
+        let cols: Vec<&str> = line.split(',').collect();
+        assert_eq!(cols.len(), 12, "{line}");
+        assert_eq!(cols[0], k.to_string());
+        let time: f64 = cols[1].parse().unwrap();
+        assert!((time - (k + 1) as f64 / 60.0).abs() < 1e-5, "{line}");
+        assert_eq!(cols[2], "2600");
+        assert_eq!(cols[7], "4");
+        assert_eq!(cols[10], "5");
+        for c in &cols {
+            assert!(c.parse::<f64>().unwrap().is_finite(), "{line}");
+        }
+    }
+    assert_eq!(std::fs::metadata(&pos).unwrap().len(), 2600 * 12);
+}
+
+#[test]
+fn positions_are_identical_at_one_two_and_four_threads_and_across_runs() {
+    let run = |threads: &str, name: &str| {
+        let p = tmp(name);
+        let out = fountain(&[
+            "simulate",
+            "--scene",
+            "config/small.toml",
+            "--steps",
+            "30",
+            "--quiet",
+            "--threads",
+            threads,
+            "--positions",
+            p.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read(p).unwrap()
+    };
+    let one = run("1", "t1.bin");
+    assert_eq!(one, run("2", "t2.bin"));
+    assert_eq!(one, run("4", "t4.bin"));
+    assert_eq!(one, run("1", "t1b.bin"));
+    let seeded = fountain(&[
+        "simulate",
+        "--scene",
+        "config/small.toml",
+        "--steps",
+        "30",
+        "-q",
+        "--seed",
+        "99",
+        "--positions",
+        tmp("s.bin").to_str().unwrap(),
+    ]);
+    assert!(seeded.status.success());
+    assert_ne!(
+        one,
+        std::fs::read(tmp("s.bin")).unwrap(),
+        "--seed must change the jet"
+    );
+}
+
+#[test]
+fn bad_input_gets_a_clear_error_and_a_failing_exit() {
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["simulate", "--scene", "config/nope.toml", "--steps", "1"],
+            "cannot read scene file config/nope.toml",
+        ),
+        (&["simulate", "--scene", "config/small.toml"], "--steps"),
+        (
+            &["simulate", "--scene", "config/small.toml", "--steps", "x"],
+            "invalid value 'x'",
+        ),
+        (
+            &[
+                "simulate",
+                "--scene",
+                "config/small.toml",
+                "--steps",
+                "1",
+                "--threads",
+                "0",
+            ],
+            "--threads",
+        ),
+        (
+            &[
+                "simulate",
+                "--scene",
+                "config/small.toml",
+                "--steps",
+                "1",
+                "--diagnostics",
+                "/nonexistent/dir/d.csv",
+            ],
+            "cannot write /nonexistent/dir/d.csv",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = fountain(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} should fail");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    let broken = tmp("broken.toml");
+    std::fs::write(&broken, "[solver]\niterations = 0\n").unwrap();
+    let out = fountain(&[
+        "simulate",
+        "--scene",
+        broken.to_str().unwrap(),
+        "--steps",
+        "1",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("`solver.iterations` = 0")
+            && err.contains("broken.toml"),
+        "{err}"
+    );
+}
