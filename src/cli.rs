@@ -76,4 +76,17 @@ pub struct BenchStepArgs {
     /// Override the constraint iterations.
     #[arg(long)]
     pub iterations: Option<u32>,
+    /// Implementations of the neighbour sums to measure: `native` (the fastest this CPU
+    /// has) and/or `portable`.
+    #[arg(long, value_delimiter = ',', default_value = "native,portable")]
+    pub paths: Vec<PathChoice>,
+}
+
+/// An implementation of the neighbour sums, as the command line names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PathChoice {
+    /// The fastest this CPU supports (AVX-512 where present).
+    Native,
+    /// The portable scalar loops.
+    Portable,
 }

@@ -8,8 +8,9 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cli::{BenchCommand, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
+use cli::{BenchCommand, BenchStepArgs, Cli, Command, PathChoice, SimulateArgs, WorldArgs};
 use fountain::offline::{DiagnosticsCsv, write_positions};
+use fountain::sim::simd::Path;
 use fountain::sim::{MonotonicClock, World};
 
 fn main() -> Result<()> {
@@ -96,46 +97,55 @@ fn simulate(args: SimulateArgs) -> Result<()> {
 
 fn bench_step(args: BenchStepArgs) -> Result<()> {
     println!(
-        "| scene | particles | threads | iterations | steps/s | particle-steps/s | ns/particle/iteration | neighbours | stage ms per step |"
+        "| scene | particles | threads | path | iterations | frames/s | solver steps/s | particle-steps/s | ns/particle/iteration | neighbours | ms per solver step: stages |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for scene in &args.scenes {
-        for &threads in &args.threads {
-            let pool = thread_pool(Some(threads))?;
-            let world_args = WorldArgs {
-                scene: scene.clone(),
-                seed: None,
-                threads: Some(threads),
-            };
-            let mut world = load_world(&world_args)?;
-            if let Some(it) = args.iterations {
-                world.set_iterations(it)?;
+        for &choice in &args.paths {
+            for &threads in &args.threads {
+                let pool = thread_pool(Some(threads))?;
+                let world_args = WorldArgs {
+                    scene: scene.clone(),
+                    seed: None,
+                    threads: Some(threads),
+                };
+                let mut world = load_world(&world_args)?;
+                if choice == PathChoice::Portable {
+                    world = world.with_simd_path(Path::Portable);
+                }
+                if let Some(it) = args.iterations {
+                    world.set_iterations(it)?;
+                }
+                let r = pool
+                    .install(|| fountain::bench::time_steps(&mut world, args.warmup, args.steps));
+                let n = world.len() as f64;
+                let substeps = world.params().time.substeps as f64;
+                let solver_steps = args.steps as f64 * substeps;
+                let per_step = |d: std::time::Duration| d.as_secs_f64() * 1e3 / solver_steps;
+                let stages = r
+                    .stages
+                    .named()
+                    .iter()
+                    .map(|(name, d)| format!("{name} {:.1}", per_step(*d)))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                let iterations = world.params().solver.iterations as f64;
+                println!(
+                    "| {} | {} | {} | {:?} | {} | {:.2} | {:.2} | {:.3e} | {:.0} | {:.1} | {:.1}: {} |",
+                    world.params().name,
+                    world.len(),
+                    threads,
+                    world.simd_path(),
+                    world.params().solver.iterations,
+                    r.steps_per_second(),
+                    r.steps_per_second() * substeps,
+                    r.steps_per_second() * substeps * n,
+                    r.stages.solve.as_secs_f64() * 1e9 / (solver_steps * iterations * n.max(1.0)),
+                    r.mean_neighbours,
+                    per_step(r.wall),
+                    stages,
+                );
             }
-            let r =
-                pool.install(|| fountain::bench::time_steps(&mut world, args.warmup, args.steps));
-            let n = world.len() as f64;
-            let stages = r
-                .stages
-                .named()
-                .iter()
-                .map(|(name, d)| format!("{name} {:.1}", d.as_secs_f64() * 1e3 / args.steps as f64))
-                .collect::<Vec<_>>()
-                .join(", ");
-            let substeps = world.params().time.substeps as f64;
-            let iterations = world.params().solver.iterations as f64;
-            println!(
-                "| {} | {} | {} | {} | {:.2} | {:.3e} | {:.0} | {:.1} | {} |",
-                world.params().name,
-                world.len(),
-                threads,
-                world.params().solver.iterations,
-                r.steps_per_second(),
-                r.steps_per_second() * n,
-                r.stages.solve.as_secs_f64() * 1e9
-                    / (args.steps as f64 * substeps * iterations * n.max(1.0)),
-                r.mean_neighbours,
-                stages,
-            );
         }
     }
     Ok(())

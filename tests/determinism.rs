@@ -3,6 +3,7 @@
 use fountain::config::load_scene;
 use fountain::frame::Frame;
 use fountain::sim::World;
+use fountain::sim::simd::Path;
 
 fn run(threads: usize, steps: u64, seed: u64) -> Frame {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -69,4 +70,48 @@ fn frames_are_bit_identical_at_one_two_and_four_threads() {
 #[test]
 fn the_seed_changes_the_jet() {
     assert!(bits(&run(2, 20, 3)) != bits(&run(2, 20, 4)));
+}
+
+fn run_on(path: Path, threads: usize, steps: u64) -> Frame {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let scene = load_scene("config/small.toml").unwrap();
+    let mut world = World::new(scene).unwrap().with_simd_path(path);
+    pool.install(|| {
+        for _ in 0..steps {
+            world.step();
+        }
+    });
+    let mut frame = Frame::default();
+    frame.capture(&world);
+    frame
+}
+
+#[test]
+fn the_portable_path_is_deterministic_at_any_thread_count_too() {
+    let one = run_on(Path::Portable, 1, 30);
+    for threads in [2, 4] {
+        assert!(
+            bits(&one) == bits(&run_on(Path::Portable, threads, 30)),
+            "{threads} threads differ from 1"
+        );
+    }
+}
+
+#[test]
+fn the_simd_and_portable_paths_agree_to_rounding() {
+    // One step: the paths sum in different orders, so they agree to rounding, not bits
+    // (chaotic flow amplifies that over many steps).
+    let simd = run_on(Path::detect(), 2, 1);
+    let portable = run_on(Path::Portable, 2, 1);
+    for (a, b) in simd.particles.iter().zip(&portable.particles) {
+        let d = glam::Vec3::new(a.x - b.x, a.y - b.y, a.z - b.z).length();
+        assert!(d < 1e-5, "positions differ by {d} m: {a:?} vs {b:?}");
+        assert!(
+            (a.density - b.density).abs() < 1e-2 * a.density.abs().max(1.0),
+            "{a:?} vs {b:?}"
+        );
+    }
 }

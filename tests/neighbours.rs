@@ -89,3 +89,36 @@ fn a_box_smaller_than_the_kernel_lists_every_pair_once() {
         assert_eq!(l.len(), 49, "particle {i}");
     }
 }
+
+#[test]
+fn every_implementation_lists_the_same_neighbours_in_the_same_order() {
+    use fountain::sim::simd::Path;
+    let points: Vec<Vec3A> = (0..3000u32)
+        .map(|i| {
+            let u = |k: u32| fountain::sim::fountain::unit_random(5, k as u64, i) * 2.0;
+            Vec3A::new(u(0), u(1), u(2) * 0.5)
+        })
+        .collect();
+    let lists = |path: Path| {
+        let mut grid = Grid::new(Vec3A::ZERO, Vec3A::new(2.0, 2.0, 1.0), 0.2);
+        let perm = grid.sort(&points).to_vec();
+        let sorted: Vec<Vec3A> = perm.iter().map(|&p| points[p as usize]).collect();
+        grid.build_neighbours_with(&sorted, path);
+        (0..points.len())
+            .map(|k| grid.neighbours(k).to_vec())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(lists(Path::Portable), lists(Path::detect()));
+}
+
+/// Regression: binning with an f32 reciprocal put two particles 0.9999999 h apart into
+/// cells 7 and 9, so neither listed the other (found by the property test above).
+#[test]
+fn a_pair_just_inside_h_is_found_across_a_rounded_cell_border() {
+    let h = 0.265_860_83f32;
+    let min = Vec3A::new(-0.5, 0.0, 1.0);
+    let max = min + Vec3A::new(0.1, 0.1, 2.656_104_3);
+    let points = [Vec3A::new(-0.5, 0.0, 3.126_886_6), Vec3A::new(-0.5, 0.0, 3.392_747_4)];
+    assert!((points[0] - points[1]).length_squared() < h * h);
+    assert_eq!(from_grid(&points, min, max, h), vec![vec![1], vec![0]]);
+}

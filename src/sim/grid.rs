@@ -14,6 +14,8 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
+use super::simd::Path;
+
 /// Particles per neighbour block (and per parallel work item in the solver).
 pub const BLOCK: usize = 1024;
 
@@ -40,19 +42,27 @@ impl NeighbourBlock {
 }
 
 /// Maps positions to cells: x-fastest linear indices on a grid of cubes.
+///
+/// Binning runs in f64 on cells a hair larger than `h`: two particles whose f32 distance
+/// test says "within h" must land in adjacent cells, and with f32 binning a pair 0.9999999 h
+/// apart across a boundary could land two cells apart.
 #[derive(Clone, Copy, Debug)]
 struct CellMap {
-    origin: Vec3A,
-    inv_cell: f32,
+    origin: [f64; 3],
+    inv_cell: f64,
     dims: [u32; 3],
 }
+
+/// How much larger than `h` a cell is (relative), to absorb rounding.
+const CELL_MARGIN: f64 = 1e-6;
 
 impl CellMap {
     #[inline(always)]
     fn coords(&self, p: Vec3A) -> [u32; 3] {
-        let q = (p - self.origin) * self.inv_cell;
         // Positions are inside the basin; the clamp also catches the upper planes.
-        [0, 1, 2].map(|a| (q[a].max(0.0) as u32).min(self.dims[a] - 1))
+        [0, 1, 2].map(|a| {
+            (((p[a] as f64 - self.origin[a]) * self.inv_cell).max(0.0) as u32).min(self.dims[a] - 1)
+        })
     }
 
     #[inline(always)]
@@ -79,13 +89,14 @@ pub struct Grid {
 impl Grid {
     /// A grid of cells of size `h` covering `[min, max]`.
     pub fn new(min: Vec3A, max: Vec3A, h: f32) -> Self {
-        let size = max - min;
-        let dims = [0, 1, 2].map(|a| ((size[a] / h).ceil() as u32).max(1));
+        let cell = h as f64 * (1.0 + CELL_MARGIN);
+        let dims =
+            [0, 1, 2].map(|a| (((max[a] as f64 - min[a] as f64) / cell).ceil() as u32).max(1));
         let cells = dims.iter().map(|&d| d as usize).product::<usize>();
         Self {
             map: CellMap {
-                origin: min,
-                inv_cell: 1.0 / h,
+                origin: [0, 1, 2].map(|a| min[a] as f64),
+                inv_cell: 1.0 / cell,
                 dims,
             },
             h2: h * h,
@@ -145,6 +156,11 @@ impl Grid {
     /// Lists every particle's neighbours within `h`. `sorted` are the positions already
     /// permuted into cell order by the last [`Grid::sort`].
     pub fn build_neighbours(&mut self, sorted: &[Vec3A]) {
+        self.build_neighbours_with(sorted, Path::detect());
+    }
+
+    /// [`Grid::build_neighbours`] on a chosen implementation. Both give the same lists.
+    pub fn build_neighbours_with(&mut self, sorted: &[Vec3A], path: Path) {
         let n = sorted.len();
         let nblocks = n.div_ceil(BLOCK);
         self.blocks.resize_with(nblocks, NeighbourBlock::default);
@@ -157,31 +173,49 @@ impl Grid {
             block.list.clear();
             block.start.push(0);
             for i in lo..hi {
-                this.scan_neighbours(i, sorted, &mut block.list);
+                this.scan_neighbours(i, sorted, &mut block.list, path);
                 block.start.push(block.list.len() as u32);
             }
         });
         self.blocks = blocks;
     }
 
+    /// The 9 contiguous runs of sorted particles that make up the 27 cells around
+    /// particle `i`'s cell (empty runs where the grid ends).
     #[inline(always)]
-    fn scan_neighbours(&self, i: usize, sorted: &[Vec3A], out: &mut Vec<u32>) {
+    fn stencil_runs(&self, i: usize) -> [(u32, u32); 9] {
         let key = self.sorted_keys[i];
         let [nx, ny, nz] = self.map.dims;
-        let cx = key % nx;
-        let cy = (key / nx) % ny;
-        let cz = key / (nx * ny);
-        let pi = sorted[i];
-        let x_lo = cx.saturating_sub(1);
-        let x_hi = (cx + 1).min(nx - 1);
+        let (cx, cy, cz) = (key % nx, (key / nx) % ny, key / (nx * ny));
+        let (x_lo, x_hi) = (cx.saturating_sub(1), (cx + 1).min(nx - 1));
+        let mut runs = [(0, 0); 9];
+        let mut k = 0;
         for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
             for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
                 let first = self.map.index([x_lo, y, z]) as usize;
                 let last = self.map.index([x_hi, y, z]) as usize;
-                let run = self.cell_start[first] as usize..self.cell_start[last + 1] as usize;
-                for j in run {
-                    if (sorted[j] - pi).length_squared() < self.h2 && j != i {
-                        out.push(j as u32);
+                runs[k] = (self.cell_start[first], self.cell_start[last + 1]);
+                k += 1;
+            }
+        }
+        runs
+    }
+
+    #[inline(always)]
+    fn scan_neighbours(&self, i: usize, sorted: &[Vec3A], out: &mut Vec<u32>, path: Path) {
+        let runs = self.stencil_runs(i);
+        match path {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the path was detected on this CPU; the runs lie in `sorted`.
+            Path::Avx512 => unsafe { avx512::scan_runs(sorted, i, &runs, self.h2, out) },
+            _ => {
+                let pi = sorted[i];
+                for &(start, end) in &runs {
+                    let (start, end) = (start as usize, end as usize);
+                    for (j, &pj) in sorted[start..end].iter().enumerate() {
+                        if (pj - pi).length_squared() < self.h2 && start + j != i {
+                            out.push((start + j) as u32);
+                        }
                     }
                 }
             }
@@ -201,5 +235,79 @@ impl Grid {
     /// Cell of a position (exposed for tests and tools).
     pub fn cell_of(&self, p: Vec3A) -> u32 {
         self.map.index(self.map.coords(p))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use glam::Vec3A;
+    use std::arch::x86_64::*;
+
+    /// Appends to `out` every `j` in `runs` (but `i`) within `√h2` of particle `i`, in
+    /// order: 16 candidates a time, kept by a compress-store.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; `runs` and `i` must index `sorted`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn scan_runs(
+        sorted: &[Vec3A],
+        i: usize,
+        runs: &[(u32, u32); 9],
+        h2: f32,
+        out: &mut Vec<u32>,
+    ) {
+        let base = sorted.as_ptr() as *const f32;
+        let xi = sorted[i];
+        let (xi_x, xi_y, xi_z) = (
+            _mm512_set1_ps(xi.x),
+            _mm512_set1_ps(xi.y),
+            _mm512_set1_ps(xi.z),
+        );
+        let vh2 = _mm512_set1_ps(h2);
+        let self_idx = _mm512_set1_epi32(i as i32);
+        let lanes = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let zero = _mm512_setzero_ps();
+        out.reserve(runs.iter().map(|&(a, b)| (b - a) as usize).sum());
+        for &(start, end) in runs {
+            let (mut start, end) = (start as usize, end as usize);
+            while start < end {
+                let len = (end - start).min(16);
+                let live: __mmask16 = if len == 16 {
+                    0xFFFF
+                } else {
+                    ((1u32 << len) - 1) as u16
+                };
+                let idx = _mm512_add_epi32(_mm512_set1_epi32(start as i32), lanes);
+                // SAFETY: each register loads only the floats of live elements of
+                // `sorted` (4 mask bits per element); `out` has room for every candidate
+                // (reserved above), and `set_len` counts only the kept ones.
+                unsafe {
+                    let off = _mm512_slli_epi32::<2>(idx);
+                    let xj = _mm512_mask_i32gather_ps::<4>(zero, live, off, base);
+                    let yj = _mm512_mask_i32gather_ps::<4>(zero, live, off, base.add(1));
+                    let zj = _mm512_mask_i32gather_ps::<4>(zero, live, off, base.add(2));
+                    let (dx, dy, dz) = (
+                        _mm512_sub_ps(xi_x, xj),
+                        _mm512_sub_ps(xi_y, yj),
+                        _mm512_sub_ps(xi_z, zj),
+                    );
+                    // (x² + y²) + z² without fused multiply-adds: exactly the rounding of
+                    // the portable path, so a pair at r ≈ h is listed by both or neither.
+                    let xy = _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy));
+                    let r2 = _mm512_add_ps(xy, _mm512_mul_ps(dz, dz));
+                    let keep = live
+                        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, vh2)
+                        & _mm512_cmpneq_epi32_mask(idx, self_idx);
+                    let n = out.len();
+                    _mm512_mask_compressstoreu_epi32(
+                        out.as_mut_ptr().add(n) as *mut i32,
+                        keep,
+                        idx,
+                    );
+                    out.set_len(n + keep.count_ones() as usize);
+                }
+                start += len;
+            }
+        }
     }
 }

@@ -9,6 +9,7 @@ pub mod grid;
 pub mod kernel;
 pub mod params;
 pub mod particles;
+pub mod simd;
 mod solver;
 mod viscosity;
 mod vorticity;
@@ -69,6 +70,8 @@ struct Derived {
     gravity: Vec3A,
     dt: f32,
     mass: f32,
+    /// Which implementation of the neighbour sums runs.
+    path: simd::Path,
     /// Particle volume at rest, `m/ρ0`: the weight of neighbour sums.
     volume: f32,
 }
@@ -99,6 +102,7 @@ impl Derived {
             dt: p.time.substep_dt(),
             mass,
             volume: mass / p.fluid.rest_density,
+            path: simd::Path::detect(),
         }
     }
 }
@@ -138,6 +142,8 @@ struct Scratch {
     density: Vec<f32>,
     /// Vorticity ω.
     omega: Vec<Vec3A>,
+    /// `|ω|`.
+    omega_len: Vec<f32>,
 }
 
 /// The simulated scene: particles in a basin, and the solver that steps them.
@@ -212,6 +218,23 @@ impl World {
         *self = World::new(self.params.clone())
             .expect("parameters were validated")
             .with_clock(clock);
+    }
+
+    /// Which implementation of the neighbour sums this world runs (detected from the CPU).
+    pub fn simd_path(&self) -> simd::Path {
+        self.derived.path
+    }
+
+    /// Forces an implementation of the neighbour sums (for tests and benchmarks).
+    /// Asking for AVX-512 on a CPU without it gives the portable path.
+    pub fn with_simd_path(mut self, path: simd::Path) -> Self {
+        let detected = simd::Path::detect();
+        self.derived.path = if path == simd::Path::Avx512 && detected != simd::Path::Avx512 {
+            simd::Path::Portable
+        } else {
+            path
+        };
+        self
     }
 
     /// The scene's parameters.
@@ -315,6 +338,7 @@ impl Scratch {
         self.lambda.resize(n, 0.0);
         self.density.resize(n, 0.0);
         self.omega.resize(n, Vec3A::ZERO);
+        self.omega_len.resize(n, 0.0);
     }
 }
 

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 
 use super::fountain::unit_random;
 use super::grid::{BLOCK, NeighbourBlock};
+use super::simd::{self, Path};
 use super::{StageTimes, StepDiagnostics, World, viscosity, vorticity};
 
 /// Runs `f(i, neighbours of i, &mut out[i])` for every particle, in parallel over the
@@ -138,7 +139,8 @@ impl World {
         std::mem::swap(&mut p.vel, &mut s.vel_next);
         gather(perm, &p.id, &mut s.id_next);
         std::mem::swap(&mut p.id, &mut s.id_next);
-        self.grid.build_neighbours(&self.scratch.pred);
+        self.grid
+            .build_neighbours_with(&self.scratch.pred, self.derived.path);
     }
 
     /// The density constraint, iterated; returns how many iterations ran.
@@ -174,39 +176,25 @@ impl World {
         );
         let s = &mut self.scratch;
         let pred = &s.pred;
-        // The kernels' constants are factored out of the sums: the loop accumulates
-        // (h² − r²)³ for poly6 and (h − r)²/r · r for the spiky gradient.
+        // The kernels' constants are factored out of the sums (see `LambdaSums`).
         let rho_scale = d.mass * k.poly6_coefficient();
         let grad_scale = d.volume * k.spiky_grad_coefficient();
-        let h6 = k.h2 * k.h2 * k.h2;
+        let w_self = k.h2 * k.h2 * k.h2;
         per_particle2(
             self.grid.blocks(),
             &mut s.lambda,
             &mut s.density,
             |i, nbrs, lambda, density| {
-                let xi = pred[i];
-                let (mut w, mut gx, mut gy, mut gz, mut g2) = (h6, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
-                for &j in nbrs {
-                    let xj = pred[j as usize];
-                    let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
-                    let r2 = dx * dx + dy * dy + dz * dz;
-                    if r2 < k.h2 {
-                        let q = k.h2 - r2;
-                        w += q * q * q;
-                        if r2 > 0.0 {
-                            let r = r2.sqrt();
-                            let hr = k.h - r;
-                            let f = hr * hr / r;
-                            gx += f * dx;
-                            gy += f * dy;
-                            gz += f * dz;
-                            g2 += hr * hr * hr * hr;
-                        }
-                    }
-                }
-                let rho = rho_scale * w;
+                let sums = match d.path {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: the path was detected on this CPU; neighbour indices come from
+                    // the grid and are below `pred.len()`.
+                    Path::Avx512 => unsafe { simd::avx512::lambda_sums(pred, i, nbrs, k.h, k.h2) },
+                    _ => simd::lambda_sums(pred, i, nbrs, k.h, k.h2),
+                };
+                let rho = rho_scale * (w_self + sums.w);
                 let c = (rho / rho0 - 1.0).max(c_min);
-                let grad2 = grad_scale * grad_scale * (g2 + gx * gx + gy * gy + gz * gz);
+                let grad2 = grad_scale * grad_scale * (sums.grad2 + sums.grad.length_squared());
                 *lambda = -c / (grad2 + eps);
                 *density = rho;
             },
@@ -220,38 +208,30 @@ impl World {
         let te = &self.params.tensile;
         // s_corr = −k (W(r)/W(Δq))ⁿ = −k ((h² − r²)³ / (h² − Δq²)³)ⁿ
         let dq2 = (te.delta_q * k.h).powi(2);
-        let inv_q_dq = 1.0 / (k.h2 - dq2).powi(3);
-        let (corr_k, corr_n) = (te.k, te.n);
+        let corr = simd::Correction {
+            h: k.h,
+            h2: k.h2,
+            k: te.k,
+            inv_q_dq: 1.0 / (k.h2 - dq2).powi(3),
+        };
+        let n = te.n;
+        let lanes = d.path == Path::Avx512 && (!TENSILE || n == 4);
         let scale = d.volume * k.spiky_grad_coefficient();
         let s = &mut self.scratch;
         let (pred, lambda) = (&s.pred, &s.lambda);
         per_particle(self.grid.blocks(), &mut s.pred_next, |i, nbrs, out| {
-            let xi = pred[i];
-            let li = lambda[i];
-            let (mut px, mut py, mut pz) = (0.0f32, 0.0f32, 0.0f32);
-            for &j in nbrs {
-                let j = j as usize;
-                let xj = pred[j];
-                let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
-                let r2 = dx * dx + dy * dy + dz * dz;
-                if r2 < k.h2 && r2 > 0.0 {
-                    let mut coeff = li + lambda[j];
-                    if TENSILE {
-                        let q = k.h2 - r2;
-                        // The floor keeps x⁴ out of the subnormal range near r = h, where
-                        // it would cost ~100 cycles a pair and change nothing (k·1e-36).
-                        let x = (q * q * q * inv_q_dq).max(1e-9);
-                        coeff -= corr_k * pow_n(x, corr_n);
-                    }
-                    let r = r2.sqrt();
-                    let hr = k.h - r;
-                    let f = coeff * hr * hr / r;
-                    px += f * dx;
-                    py += f * dy;
-                    pz += f * dz;
+            let dp = if lanes {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as in `compute_lambda`; `lambda` has one entry per particle.
+                unsafe {
+                    simd::avx512::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr)
                 }
-            }
-            *out = d.basin.clamp(xi + scale * Vec3A::new(px, py, pz));
+                #[cfg(not(target_arch = "x86_64"))]
+                unreachable!()
+            } else {
+                simd::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr, n)
+            };
+            *out = d.basin.clamp(pred[i] + scale * dp);
         });
         std::mem::swap(&mut s.pred, &mut s.pred_next);
     }
@@ -271,25 +251,52 @@ impl World {
     /// Vorticity confinement: `ω_i`, then `v_i += dt ε (N × ω_i)`.
     fn apply_vorticity(&mut self) {
         let d = self.derived;
+        let k = d.kernels;
         let eps = self.params.vorticity.epsilon;
+        let scale = d.volume * k.spiky_grad_coefficient();
         let s = &mut self.scratch;
         let blocks = self.grid.blocks();
         let (pred, vel) = (&s.pred, &self.particles.vel);
-        per_particle(blocks, &mut s.omega, |i, nbrs, omega| {
-            *omega = vorticity::curl(&d.kernels, d.volume, pred, vel, i, nbrs);
-        });
-        let omega = &s.omega;
+        per_particle2(
+            blocks,
+            &mut s.omega,
+            &mut s.omega_len,
+            |i, nbrs, omega, len| {
+                let sum = match d.path {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: the path was detected on this CPU; indices come from the grid.
+                    Path::Avx512 => unsafe {
+                        vorticity::avx512::curl_sum(pred, vel, i, nbrs, k.h, k.h2)
+                    },
+                    _ => vorticity::curl_sum(pred, vel, i, nbrs, k.h, k.h2),
+                };
+                *omega = scale * sum;
+                *len = omega.length();
+            },
+        );
+        let (omega, omega_len) = (&s.omega, &s.omega_len);
         per_particle(blocks, &mut s.vel_next, |i, nbrs, v| {
-            let f = vorticity::confinement(&d.kernels, d.volume, eps, pred, omega, i, nbrs);
-            *v = vel[i] + d.dt * f;
+            let sum = match d.path {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as above.
+                Path::Avx512 => unsafe {
+                    vorticity::avx512::eta_sum(pred, omega_len, i, nbrs, k.h, k.h2)
+                },
+                _ => vorticity::eta_sum(pred, omega_len, i, nbrs, k.h, k.h2),
+            };
+            *v = vel[i] + d.dt * vorticity::confinement(eps, scale * sum, omega[i]);
         });
         std::mem::swap(&mut self.particles.vel, &mut s.vel_next);
     }
 
-    /// XSPH viscosity, fused with the density measurement at the final positions.
+    /// XSPH viscosity, fused with the density measurement at the final positions:
+    /// `v_i += c Σ_j V (v_j − v_i) W_ij`, `ρ_i = m (W(0) + Σ_j W_ij)`.
     fn apply_viscosity(&mut self) {
         let d = self.derived;
-        let c = self.params.viscosity.c;
+        let k = d.kernels;
+        let c = self.params.viscosity.c * d.volume * k.poly6_coefficient();
+        let rho_scale = d.mass * k.poly6_coefficient();
+        let w_self = k.h2 * k.h2 * k.h2;
         let s = &mut self.scratch;
         let (pred, vel) = (&s.pred, &self.particles.vel);
         per_particle2(
@@ -297,7 +304,16 @@ impl World {
             &mut s.vel_next,
             &mut s.density,
             |i, nbrs, v, rho| {
-                (*v, *rho) = viscosity::xsph(&d.kernels, d.mass, d.volume, c, pred, vel, i, nbrs);
+                let (dv, w) = match d.path {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: the path was detected on this CPU; indices come from the grid.
+                    Path::Avx512 => unsafe {
+                        viscosity::avx512::xsph_sum(pred, vel, i, nbrs, k.h2)
+                    },
+                    _ => viscosity::xsph_sum(pred, vel, i, nbrs, k.h2),
+                };
+                *v = vel[i] + c * dv;
+                *rho = rho_scale * (w_self + w);
             },
         );
         std::mem::swap(&mut self.particles.vel, &mut s.vel_next);
@@ -385,18 +401,6 @@ pub(super) fn density_at(
         w += k.poly6((xi - pos[j as usize]).length_squared());
     }
     mass * w
-}
-
-/// `x^n` for the small integer exponents of `s_corr`, without a call for `n = 4`.
-#[inline(always)]
-fn pow_n(x: f32, n: u32) -> f32 {
-    match n {
-        4 => {
-            let x2 = x * x;
-            x2 * x2
-        }
-        _ => x.powi(n as i32),
-    }
 }
 
 /// Mean compression error of `density`, %.

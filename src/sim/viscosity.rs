@@ -1,32 +1,76 @@
 //! XSPH viscosity (Schechter & Bridson 2012, as Macklin & Müller 2013 eq. 17 use it):
 //! each particle's velocity is pulled towards the kernel-weighted mean of its neighbours'.
+//! The same kernel values give the density at the final positions.
 
 use glam::Vec3A;
 
-use super::Kernels;
-
-/// `v_i + c Σ_j V (v_j − v_i) W_ij`, and the density `m (W(0) + Σ_j W_ij)` from the same
-/// kernel values. `V = m/ρ0` is the particle volume, so `c` means the same at any mass.
+/// Raw sums `(Σ_j (h² − r²)³ (v_j − v_i), Σ_j (h² − r²)³)`, self excluded. Times the
+/// poly6 constant they are `Σ W_ij (v_j − v_i)` and `Σ W_ij`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn xsph(
-    k: &Kernels,
-    mass: f32,
-    volume: f32,
-    c: f32,
+pub(super) fn xsph_sum(
     pos: &[Vec3A],
     vel: &[Vec3A],
     i: usize,
     nbrs: &[u32],
+    h2: f32,
 ) -> (Vec3A, f32) {
     let (xi, vi) = (pos[i], vel[i]);
-    let mut w_sum = k.poly6(0.0);
+    let mut w_sum = 0.0;
     let mut dv = Vec3A::ZERO;
     for &j in nbrs {
         let j = j as usize;
-        let w = k.poly6((xi - pos[j]).length_squared());
-        w_sum += w;
-        dv += w * (vel[j] - vi);
+        let r2 = (xi - pos[j]).length_squared();
+        if r2 < h2 {
+            let q = h2 - r2;
+            let w = q * q * q;
+            w_sum += w;
+            dv += w * (vel[j] - vi);
+        }
     }
-    (vi + (c * volume) * dv, mass * w_sum)
+    (dv, w_sum)
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(super) mod avx512 {
+    //! The lane loop of [`super::xsph_sum`].
+
+    use glam::Vec3A;
+    use std::arch::x86_64::*;
+
+    use crate::sim::simd::avx512::{Lanes, gather_xyz, reduce3};
+
+    /// [`super::xsph_sum`], 16 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; every index in `nbrs` must be below `pos.len()`
+    /// and `vel.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn xsph_sum(
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        i: usize,
+        nbrs: &[u32],
+        h2: f32,
+    ) -> (Vec3A, f32) {
+        let l = Lanes::new(pos[i], 0.0, h2);
+        let vi = vel[i];
+        let (vix, viy, viz) = (
+            _mm512_set1_ps(vi.x),
+            _mm512_set1_ps(vi.y),
+            _mm512_set1_ps(vi.z),
+        );
+        let zero = _mm512_setzero_ps();
+        let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
+        for chunk in nbrs.chunks(16) {
+            // SAFETY: as the function's contract.
+            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
+            let w = l.poly6(live, &d);
+            ws = _mm512_add_ps(ws, w);
+            ax = _mm512_fmadd_ps(w, _mm512_sub_ps(vx, vix), ax);
+            ay = _mm512_fmadd_ps(w, _mm512_sub_ps(vy, viy), ay);
+            az = _mm512_fmadd_ps(w, _mm512_sub_ps(vz, viz), az);
+        }
+        (reduce3(ax, ay, az), _mm512_reduce_add_ps(ws))
+    }
 }

@@ -1,53 +1,157 @@
 //! Vorticity confinement (Fedkiw, Stam & Jensen 2001), as Macklin & Müller 2013 §5 apply
 //! it to PBF: it puts back the rotational energy that position projection damps.
+//!
+//! The sums here leave the spiky constant `−45/(π h⁶)` and the particle volume out; the
+//! caller applies them once per particle.
 
 use glam::Vec3A;
 
-use super::Kernels;
-
-/// `ω_i = ∇ × v = Σ_j V (v_j − v_i) × ∇_{x_j} W_ij`, with `V = m/ρ0` the particle volume.
+/// Raw curl sum: `Σ_j (h − r)²/r · (x_i − x_j) × (v_j − v_i)`. Times `V · (−45/(π h⁶))`
+/// it is `ω_i = Σ_j V (v_j − v_i) × ∇_{x_j} W_ij = Σ_j V ∇_i W_ij × (v_j − v_i)`.
 #[inline(always)]
-pub(super) fn curl(
-    k: &Kernels,
-    volume: f32,
+pub(super) fn curl_sum(
     pos: &[Vec3A],
     vel: &[Vec3A],
     i: usize,
     nbrs: &[u32],
+    h: f32,
+    h2: f32,
 ) -> Vec3A {
     let (xi, vi) = (pos[i], vel[i]);
     let mut omega = Vec3A::ZERO;
     for &j in nbrs {
         let j = j as usize;
-        // ∇_{x_j} W(x_i − x_j) = −∇_{x_i} W, so (v_j − v_i) × ∇_j W = ∇_i W × (v_j − v_i).
-        omega += k.spiky_grad(xi - pos[j]).cross(vel[j] - vi);
+        let d = xi - pos[j];
+        let r2 = d.length_squared();
+        if r2 < h2 && r2 > 0.0 {
+            let r = r2.sqrt();
+            let hr = h - r;
+            omega += (hr * hr / r * d).cross(vel[j] - vi);
+        }
     }
-    volume * omega
+    omega
 }
 
-/// The confinement force `f_i = ε (N × ω_i)`, `N = η/|η|`, `η = ∇|ω|` estimated as
-/// `Σ_j V (|ω_j| − |ω_i|) ∇W_ij` (zero for a uniform field).
+/// Raw gradient of `|ω|`: `Σ_j (|ω_j| − |ω_i|) (h − r)²/r · (x_i − x_j)`, the difference
+/// form, which is zero for a uniform field. Times `V · (−45/(π h⁶))` it is `η = ∇|ω|`.
 #[inline(always)]
-pub(super) fn confinement(
-    k: &Kernels,
-    volume: f32,
-    epsilon: f32,
+pub(super) fn eta_sum(
     pos: &[Vec3A],
-    omega: &[Vec3A],
+    omega_len: &[f32],
     i: usize,
     nbrs: &[u32],
+    h: f32,
+    h2: f32,
 ) -> Vec3A {
     let xi = pos[i];
-    let wi = omega[i].length();
+    let wi = omega_len[i];
     let mut eta = Vec3A::ZERO;
     for &j in nbrs {
         let j = j as usize;
-        eta += (omega[j].length() - wi) * k.spiky_grad(xi - pos[j]);
+        let d = xi - pos[j];
+        let r2 = d.length_squared();
+        if r2 < h2 && r2 > 0.0 {
+            let r = r2.sqrt();
+            let hr = h - r;
+            eta += ((omega_len[j] - wi) * hr * hr / r) * d;
+        }
     }
-    let len = (volume * eta).length();
-    if len > 1e-9 {
-        epsilon * (volume * eta / len).cross(omega[i])
+    eta
+}
+
+/// The confinement force `f_i = ε (N × ω_i)`, `N = η/|η|`.
+#[inline(always)]
+pub(super) fn confinement(epsilon: f32, eta: Vec3A, omega: Vec3A) -> Vec3A {
+    let len = eta.length();
+    if len > 1e-12 {
+        epsilon * (eta / len).cross(omega)
     } else {
         Vec3A::ZERO
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(super) mod avx512 {
+    //! The lane loops of [`super::curl_sum`] and [`super::eta_sum`].
+
+    use glam::Vec3A;
+    use std::arch::x86_64::*;
+
+    use crate::sim::simd::avx512::{Lanes, gather_f32, gather_xyz, reduce3};
+
+    /// [`super::curl_sum`], 16 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; every index in `nbrs` must be below `pos.len()`
+    /// and `vel.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn curl_sum(
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> Vec3A {
+        let l = Lanes::new(pos[i], h, h2);
+        let vi = vel[i];
+        let (vix, viy, viz) = (
+            _mm512_set1_ps(vi.x),
+            _mm512_set1_ps(vi.y),
+            _mm512_set1_ps(vi.z),
+        );
+        let zero = _mm512_setzero_ps();
+        let (mut ox, mut oy, mut oz) = (zero, zero, zero);
+        for chunk in nbrs.chunks(16) {
+            // SAFETY: as the function's contract.
+            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
+            let (f, _) = l.spiky(live, &d);
+            let (gx, gy, gz) = (
+                _mm512_mul_ps(f, d.x),
+                _mm512_mul_ps(f, d.y),
+                _mm512_mul_ps(f, d.z),
+            );
+            let (ux, uy, uz) = (
+                _mm512_sub_ps(vx, vix),
+                _mm512_sub_ps(vy, viy),
+                _mm512_sub_ps(vz, viz),
+            );
+            // g × u; lanes outside the kernel have f = 0, so g = 0.
+            ox = _mm512_add_ps(ox, _mm512_fmsub_ps(gy, uz, _mm512_mul_ps(gz, uy)));
+            oy = _mm512_add_ps(oy, _mm512_fmsub_ps(gz, ux, _mm512_mul_ps(gx, uz)));
+            oz = _mm512_add_ps(oz, _mm512_fmsub_ps(gx, uy, _mm512_mul_ps(gy, ux)));
+        }
+        reduce3(ox, oy, oz)
+    }
+
+    /// [`super::eta_sum`], 16 lanes at a time.
+    ///
+    /// # Safety
+    /// As [`curl_sum`], with `omega_len` for `vel`.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn eta_sum(
+        pos: &[Vec3A],
+        omega_len: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> Vec3A {
+        let l = Lanes::new(pos[i], h, h2);
+        let wi = _mm512_set1_ps(omega_len[i]);
+        let zero = _mm512_setzero_ps();
+        let (mut ex, mut ey, mut ez) = (zero, zero, zero);
+        for chunk in nbrs.chunks(16) {
+            // SAFETY: as the function's contract.
+            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let wj = unsafe { gather_f32(omega_len.as_ptr(), idx, live) };
+            let (f, _) = l.spiky(live, &d);
+            let s = _mm512_mul_ps(_mm512_sub_ps(wj, wi), f);
+            ex = _mm512_fmadd_ps(s, d.x, ex);
+            ey = _mm512_fmadd_ps(s, d.y, ey);
+            ez = _mm512_fmadd_ps(s, d.z, ez);
+        }
+        reduce3(ex, ey, ez)
     }
 }

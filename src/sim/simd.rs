@@ -1,0 +1,363 @@
+//! Explicit AVX-512 versions of the two hottest neighbour sums, 16 neighbours a lane
+//! group: the density/λ sums and the position correction.
+//!
+//! The step is bound by instruction latency (gathers, exact square roots and divisions),
+//! which the portable lane loops do not hide. Which path runs is decided once per world
+//! from the CPU ([`Path::detect`]); each path is deterministic on its own (same machine,
+//! any thread count), and the two agree to rounding, not bit for bit: the lane sums add
+//! in another order.
+
+use glam::Vec3A;
+
+/// Which implementation of the neighbour sums a world uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Path {
+    /// Portable scalar loops.
+    Portable,
+    /// AVX-512F, 16 neighbours at a time.
+    Avx512,
+}
+
+impl Path {
+    /// The fastest path this CPU supports, unless `FOUNTAIN_SIMD=portable` asks for the
+    /// portable one.
+    pub fn detect() -> Self {
+        if std::env::var("FOUNTAIN_SIMD").is_ok_and(|v| v == "portable") {
+            return Path::Portable;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Path::Avx512;
+        }
+        Path::Portable
+    }
+}
+
+/// The sums behind λ for one particle: `Σ (h² − r²)³` over neighbours within `h`, and
+/// the spiky gradient pieces `Σ (h − r)²/r · r` and `Σ (h − r)⁴` (constants factored out).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LambdaSums {
+    /// `Σ (h² − r²)³`, self excluded.
+    pub w: f32,
+    /// `Σ (h − r)²/r · (x_i − x_j)`.
+    pub grad: Vec3A,
+    /// `Σ (h − r)⁴`.
+    pub grad2: f32,
+}
+
+/// Portable [`LambdaSums`].
+#[inline(always)]
+pub fn lambda_sums(pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> LambdaSums {
+    let xi = pos[i];
+    let (mut w, mut gx, mut gy, mut gz, mut g2) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+    for &j in nbrs {
+        let xj = pos[j as usize];
+        let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
+        let r2 = dx * dx + dy * dy + dz * dz;
+        if r2 < h2 {
+            let q = h2 - r2;
+            w += q * q * q;
+            if r2 > 0.0 {
+                let r = r2.sqrt();
+                let hr = h - r;
+                let f = hr * hr / r;
+                gx += f * dx;
+                gy += f * dy;
+                gz += f * dz;
+                g2 += hr * hr * hr * hr;
+            }
+        }
+    }
+    LambdaSums {
+        w,
+        grad: Vec3A::new(gx, gy, gz),
+        grad2: g2,
+    }
+}
+
+/// Constants of the position correction.
+#[derive(Clone, Copy, Debug)]
+pub struct Correction {
+    /// Kernel radius `h`.
+    pub h: f32,
+    /// `h²`.
+    pub h2: f32,
+    /// `s_corr` strength `k`; 0 switches it off.
+    pub k: f32,
+    /// `1 / (h² − Δq²)³`.
+    pub inv_q_dq: f32,
+}
+
+/// Portable `Σ_j (λ_i + λ_j + s_corr) (h − r)²/r · (x_i − x_j)`; `s_corr` with `n = 4`
+/// when `TENSILE`.
+#[inline(always)]
+pub fn correction_sum<const TENSILE: bool>(
+    pos: &[Vec3A],
+    lambda: &[f32],
+    i: usize,
+    nbrs: &[u32],
+    c: &Correction,
+    n: u32,
+) -> Vec3A {
+    let xi = pos[i];
+    let li = lambda[i];
+    let (mut px, mut py, mut pz) = (0.0f32, 0.0f32, 0.0f32);
+    for &j in nbrs {
+        let j = j as usize;
+        let xj = pos[j];
+        let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
+        let r2 = dx * dx + dy * dy + dz * dz;
+        if r2 < c.h2 && r2 > 0.0 {
+            let mut coeff = li + lambda[j];
+            if TENSILE {
+                let q = c.h2 - r2;
+                coeff -= c.k * pow_n(s_corr_ratio(q, c.inv_q_dq), n);
+            }
+            let r = r2.sqrt();
+            let hr = c.h - r;
+            let f = coeff * hr * hr / r;
+            px += f * dx;
+            py += f * dy;
+            pz += f * dz;
+        }
+    }
+    Vec3A::new(px, py, pz)
+}
+
+/// `W(r)/W(Δq)`, floored so that its 4th power stays out of the subnormal range near
+/// `r = h`, where it would cost ~100 cycles a pair and change nothing (`k·1e-36`).
+#[inline(always)]
+fn s_corr_ratio(q: f32, inv_q_dq: f32) -> f32 {
+    (q * q * q * inv_q_dq).max(1e-9)
+}
+
+/// `x^n` for the small integer exponents of `s_corr`, without a call for `n = 4`.
+#[inline(always)]
+pub fn pow_n(x: f32, n: u32) -> f32 {
+    match n {
+        4 => {
+            let x2 = x * x;
+            x2 * x2
+        }
+        _ => x.powi(n as i32),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx512 {
+    //! The AVX-512F lane loops and the pieces they share. Callers must have checked
+    //! [`super::Path::Avx512`].
+
+    use super::{Correction, LambdaSums};
+    use glam::Vec3A;
+    use std::arch::x86_64::*;
+
+    /// Gathers x, y, z of the `mask` lanes' elements of a `Vec3A` array.
+    ///
+    /// # Safety
+    /// Every live index must address an element of the array at `base`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn gather_xyz(
+        base: *const f32,
+        idx: __m512i,
+        mask: __mmask16,
+    ) -> (__m512, __m512, __m512) {
+        // A Vec3A is four f32: element j's x is at float offset 4j.
+        let off = _mm512_slli_epi32::<2>(idx);
+        let zero = _mm512_setzero_ps();
+        // SAFETY: the caller's contract.
+        unsafe {
+            (
+                _mm512_mask_i32gather_ps::<4>(zero, mask, off, base),
+                _mm512_mask_i32gather_ps::<4>(zero, mask, off, base.add(1)),
+                _mm512_mask_i32gather_ps::<4>(zero, mask, off, base.add(2)),
+            )
+        }
+    }
+
+    /// Gathers the `mask` lanes' elements of an `f32` array.
+    ///
+    /// # Safety
+    /// As [`gather_xyz`].
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn gather_f32(base: *const f32, idx: __m512i, mask: __mmask16) -> __m512 {
+        // SAFETY: the caller's contract.
+        unsafe { _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), mask, idx, base) }
+    }
+
+    /// Sums each of three accumulators across its lanes (a fixed order: deterministic).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub fn reduce3(x: __m512, y: __m512, z: __m512) -> Vec3A {
+        Vec3A::new(
+            _mm512_reduce_add_ps(x),
+            _mm512_reduce_add_ps(y),
+            _mm512_reduce_add_ps(z),
+        )
+    }
+
+    /// `x_i − x_j` for 16 neighbours, and `r²`.
+    pub struct Delta {
+        /// x component.
+        pub x: __m512,
+        /// y component.
+        pub y: __m512,
+        /// z component.
+        pub z: __m512,
+        /// Squared distance.
+        pub r2: __m512,
+    }
+
+    /// Particle `i` and the kernel radius, broadcast to 16 lanes.
+    pub struct Lanes {
+        x: __m512,
+        y: __m512,
+        z: __m512,
+        h: __m512,
+        h2: __m512,
+    }
+
+    impl Lanes {
+        /// Broadcasts `xi`, `h` and `h²`.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub fn new(xi: Vec3A, h: f32, h2: f32) -> Self {
+            Self {
+                x: _mm512_set1_ps(xi.x),
+                y: _mm512_set1_ps(xi.y),
+                z: _mm512_set1_ps(xi.z),
+                h: _mm512_set1_ps(h),
+                h2: _mm512_set1_ps(h2),
+            }
+        }
+
+        /// Loads up to 16 neighbour indices and their offsets from particle `i`.
+        /// Returns the live-lane mask, the indices and the offsets.
+        ///
+        /// # Safety
+        /// Every index in `chunk` must be below `pos.len()`; `chunk.len() <= 16`.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub unsafe fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__mmask16, __m512i, Delta) {
+            let live: __mmask16 = if chunk.len() >= 16 {
+                0xFFFF
+            } else {
+                ((1u32 << chunk.len()) - 1) as u16
+            };
+            // SAFETY: `live` covers exactly `chunk`; the indices address `pos`.
+            let (idx, (xj, yj, zj)) = unsafe {
+                let idx = _mm512_maskz_loadu_epi32(live, chunk.as_ptr() as *const i32);
+                (idx, gather_xyz(pos.as_ptr() as *const f32, idx, live))
+            };
+            let (x, y, z) = (
+                _mm512_sub_ps(self.x, xj),
+                _mm512_sub_ps(self.y, yj),
+                _mm512_sub_ps(self.z, zj),
+            );
+            let r2 = _mm512_fmadd_ps(z, z, _mm512_fmadd_ps(y, y, _mm512_mul_ps(x, x)));
+            (live, idx, Delta { x, y, z, r2 })
+        }
+
+        /// `(h² − r²)³` where `r < h`, else 0.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub fn poly6(&self, live: __mmask16, d: &Delta) -> __m512 {
+            let inside = live & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d.r2, self.h2);
+            let q = _mm512_sub_ps(self.h2, d.r2);
+            _mm512_maskz_mul_ps(inside, _mm512_mul_ps(q, q), q)
+        }
+
+        /// `((h − r)²/r, (h − r)²)` where `0 < r < h`, else 0.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub fn spiky(&self, live: __mmask16, d: &Delta) -> (__m512, __m512) {
+            let zero = _mm512_setzero_ps();
+            let apart = live
+                & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d.r2, self.h2)
+                & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(d.r2, zero);
+            let r = _mm512_sqrt_ps(d.r2);
+            let hr = _mm512_sub_ps(self.h, r);
+            let hr2 = _mm512_maskz_mul_ps(apart, hr, hr);
+            (_mm512_maskz_div_ps(apart, hr2, r), hr2)
+        }
+    }
+
+    /// [`super::lambda_sums`], 16 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F, and every index in `nbrs` must be `< pos.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn lambda_sums(
+        pos: &[Vec3A],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> LambdaSums {
+        let l = Lanes::new(pos[i], h, h2);
+        let zero = _mm512_setzero_ps();
+        let (mut w, mut gx, mut gy, mut gz, mut g2) = (zero, zero, zero, zero, zero);
+        for chunk in nbrs.chunks(16) {
+            // SAFETY: the function's contract.
+            let (live, _, d) = unsafe { l.load(pos, chunk) };
+            w = _mm512_add_ps(w, l.poly6(live, &d));
+            let (f, hr2) = l.spiky(live, &d);
+            gx = _mm512_fmadd_ps(f, d.x, gx);
+            gy = _mm512_fmadd_ps(f, d.y, gy);
+            gz = _mm512_fmadd_ps(f, d.z, gz);
+            g2 = _mm512_fmadd_ps(hr2, hr2, g2);
+        }
+        LambdaSums {
+            w: _mm512_reduce_add_ps(w),
+            grad: reduce3(gx, gy, gz),
+            grad2: _mm512_reduce_add_ps(g2),
+        }
+    }
+
+    /// [`super::correction_sum`], 16 lanes at a time (`s_corr` exponent 4 only).
+    ///
+    /// # Safety
+    /// As [`lambda_sums`]; `lambda.len() == pos.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn correction_sum<const TENSILE: bool>(
+        pos: &[Vec3A],
+        lambda: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        c: &Correction,
+    ) -> Vec3A {
+        let l = Lanes::new(pos[i], c.h, c.h2);
+        let zero = _mm512_setzero_ps();
+        let (vk, vinv, floor) = (
+            _mm512_set1_ps(c.k),
+            _mm512_set1_ps(c.inv_q_dq),
+            _mm512_set1_ps(1e-9),
+        );
+        let vh2 = _mm512_set1_ps(c.h2);
+        let li = _mm512_set1_ps(lambda[i]);
+        let (mut px, mut py, mut pz) = (zero, zero, zero);
+        for chunk in nbrs.chunks(16) {
+            // SAFETY: the function's contract.
+            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let lj = unsafe { gather_f32(lambda.as_ptr(), idx, live) };
+            let mut coeff = _mm512_add_ps(li, lj);
+            if TENSILE {
+                let q = _mm512_sub_ps(vh2, d.r2);
+                let x = _mm512_max_ps(
+                    _mm512_mul_ps(_mm512_mul_ps(_mm512_mul_ps(q, q), q), vinv),
+                    floor,
+                );
+                let x2 = _mm512_mul_ps(x, x);
+                coeff = _mm512_fnmadd_ps(vk, _mm512_mul_ps(x2, x2), coeff);
+            }
+            let (f, _) = l.spiky(live, &d);
+            let f = _mm512_mul_ps(coeff, f);
+            px = _mm512_fmadd_ps(f, d.x, px);
+            py = _mm512_fmadd_ps(f, d.y, py);
+            pz = _mm512_fmadd_ps(f, d.z, pz);
+        }
+        reduce3(px, py, pz)
+    }
+}
