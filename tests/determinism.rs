@@ -6,13 +6,21 @@ use fountain::sim::World;
 use fountain::sim::simd::Path;
 
 fn run(threads: usize, steps: u64, seed: u64) -> Frame {
+    run_with(Path::detect(), threads, steps, seed)
+}
+
+fn run_on(path: Path, threads: usize, steps: u64) -> Frame {
+    run_with(path, threads, steps, 7)
+}
+
+fn run_with(path: Path, threads: usize, steps: u64, seed: u64) -> Frame {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     let mut scene = load_scene("config/small.toml").unwrap();
     scene.seed = seed;
-    let mut world = World::new(scene).unwrap();
+    let mut world = World::new(scene).unwrap().with_simd_path(path);
     pool.install(|| {
         for _ in 0..steps {
             world.step();
@@ -70,23 +78,6 @@ fn frames_are_bit_identical_at_one_two_and_four_threads() {
 #[test]
 fn the_seed_changes_the_jet() {
     assert!(bits(&run(2, 20, 3)) != bits(&run(2, 20, 4)));
-}
-
-fn run_on(path: Path, threads: usize, steps: u64) -> Frame {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    let scene = load_scene("config/small.toml").unwrap();
-    let mut world = World::new(scene).unwrap().with_simd_path(path);
-    pool.install(|| {
-        for _ in 0..steps {
-            world.step();
-        }
-    });
-    let mut frame = Frame::default();
-    frame.capture(&world);
-    frame
 }
 
 #[test]

@@ -118,7 +118,10 @@ fn a_pair_just_inside_h_is_found_across_a_rounded_cell_border() {
     let h = 0.265_860_83f32;
     let min = Vec3A::new(-0.5, 0.0, 1.0);
     let max = min + Vec3A::new(0.1, 0.1, 2.656_104_3);
-    let points = [Vec3A::new(-0.5, 0.0, 3.126_886_6), Vec3A::new(-0.5, 0.0, 3.392_747_4)];
+    let points = [
+        Vec3A::new(-0.5, 0.0, 3.126_886_6),
+        Vec3A::new(-0.5, 0.0, 3.392_747_4),
+    ];
     assert!((points[0] - points[1]).length_squared() < h * h);
     assert_eq!(from_grid(&points, min, max, h), vec![vec![1], vec![0]]);
 }

@@ -6,6 +6,29 @@
 
 use glam::Vec3A;
 
+/// Calls `f(j, (h − r)²/r, x_i − x_j)` for every neighbour `j` with `0 < r < h`.
+#[inline(always)]
+fn for_each_spiky(
+    pos: &[Vec3A],
+    i: usize,
+    nbrs: &[u32],
+    h: f32,
+    h2: f32,
+    mut f: impl FnMut(usize, f32, Vec3A),
+) {
+    let xi = pos[i];
+    for &j in nbrs {
+        let j = j as usize;
+        let d = xi - pos[j];
+        let r2 = d.length_squared();
+        if r2 < h2 && r2 > 0.0 {
+            let r = r2.sqrt();
+            let hr = h - r;
+            f(j, hr * hr / r, d);
+        }
+    }
+}
+
 /// Raw curl sum: `Σ_j (h − r)²/r · (x_i − x_j) × (v_j − v_i)`. Times `V · (−45/(π h⁶))`
 /// it is `ω_i = Σ_j V (v_j − v_i) × ∇_{x_j} W_ij = Σ_j V ∇_i W_ij × (v_j − v_i)`.
 #[inline(always)]
@@ -17,18 +40,11 @@ pub(super) fn curl_sum(
     h: f32,
     h2: f32,
 ) -> Vec3A {
-    let (xi, vi) = (pos[i], vel[i]);
+    let vi = vel[i];
     let mut omega = Vec3A::ZERO;
-    for &j in nbrs {
-        let j = j as usize;
-        let d = xi - pos[j];
-        let r2 = d.length_squared();
-        if r2 < h2 && r2 > 0.0 {
-            let r = r2.sqrt();
-            let hr = h - r;
-            omega += (hr * hr / r * d).cross(vel[j] - vi);
-        }
-    }
+    for_each_spiky(pos, i, nbrs, h, h2, |j, f, d| {
+        omega += (f * d).cross(vel[j] - vi)
+    });
     omega
 }
 
@@ -43,19 +59,11 @@ pub(super) fn eta_sum(
     h: f32,
     h2: f32,
 ) -> Vec3A {
-    let xi = pos[i];
     let wi = omega_len[i];
     let mut eta = Vec3A::ZERO;
-    for &j in nbrs {
-        let j = j as usize;
-        let d = xi - pos[j];
-        let r2 = d.length_squared();
-        if r2 < h2 && r2 > 0.0 {
-            let r = r2.sqrt();
-            let hr = h - r;
-            eta += ((omega_len[j] - wi) * hr * hr / r) * d;
-        }
-    }
+    for_each_spiky(pos, i, nbrs, h, h2, |j, f, d| {
+        eta += ((omega_len[j] - wi) * f) * d
+    });
     eta
 }
 
