@@ -16,7 +16,7 @@ pub struct OutputError {
 }
 
 /// The columns of a diagnostics CSV, in order.
-pub const CSV_HEADER: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms";
+pub const CSV_HEADER: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,substeps,clamped,limited";
 
 /// Writes one row of diagnostics per step (see [`CSV_HEADER`]).
 pub struct DiagnosticsCsv {
@@ -50,7 +50,7 @@ impl DiagnosticsCsv {
     /// Appends the row of one step.
     pub fn row(&mut self, d: &StepDiagnostics) -> Result<(), OutputError> {
         self.write(format_args!(
-            "{},{:.6},{},{},{},{},{},{},{},{},{},{:.4}\n",
+            "{},{:.6},{},{},{},{},{},{},{},{},{},{:.4},{},{},{}\n",
             d.step,
             d.time,
             d.particles,
@@ -63,6 +63,9 @@ impl DiagnosticsCsv {
             d.kinetic_energy,
             d.pump_speed,
             d.step_time.as_secs_f64() * 1e3,
+            d.substeps,
+            d.clamped,
+            d.limited,
         ))
     }
 

@@ -41,18 +41,20 @@ fn simulate_writes_the_documented_csv_and_positions() {
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(
         lines[0],
-        "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms"
+        "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,substeps,clamped,limited"
     );
     assert_eq!(lines.len(), 6);
     for (k, line) in lines[1..].iter().enumerate() {
         let cols: Vec<&str> = line.split(',').collect();
-        assert_eq!(cols.len(), 12, "{line}");
+        assert_eq!(cols.len(), 15, "{line}");
         assert_eq!(cols[0], k.to_string());
         let time: f64 = cols[1].parse().unwrap();
         assert!((time - (k + 1) as f64 / 60.0).abs() < 1e-5, "{line}");
         assert_eq!(cols[2], "2600");
         assert_eq!(cols[7], "4");
         assert_eq!(cols[10], "5");
+        assert_eq!(cols[12], "4", "no CFL substeps in the small scene");
+        assert_eq!((cols[13], cols[14]), ("0", "0"));
         for c in &cols {
             assert!(c.parse::<f64>().unwrap().is_finite(), "{line}");
         }

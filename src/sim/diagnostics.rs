@@ -71,6 +71,18 @@ pub struct StepDiagnostics {
     pub pump_speed: f32,
     /// Neighbour pairs in the last substep (each pair counted from both ends).
     pub neighbour_pairs: u64,
+    /// Solver substeps the step took: `time.substeps`, or more when the CFL limit
+    /// `time.max_cfl` asked for them (0 before the first step).
+    pub substeps: u32,
+    /// Particle velocities clamped to [`speed_limit`](Self::speed_limit) during the step,
+    /// summed over its substeps: nonzero only when even `time.max_substeps` could not
+    /// hold the fastest particle within the CFL limit.
+    pub clamped: u32,
+    /// Particles whose displacement in a substep was cut to one kernel radius, summed
+    /// over the substeps (the CFL limit's guard against an explosive start).
+    pub limited: u32,
+    /// The speed velocities were clamped to in this step, m/s (0: no clamping).
+    pub speed_limit: f32,
     /// Wall time per stage.
     pub stages: StageTimes,
     /// Wall time of the whole step.

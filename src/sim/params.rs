@@ -71,21 +71,46 @@ pub struct TimeParams {
     /// Simulated seconds per step, i.e. per published frame (default: `1/60`).
     pub dt: f32,
     /// Solver substeps per step (default: `4`). PBF at this resolution needs a substep of
-    /// about 5 ms or less; `1/60 s` in one substep blows up.
+    /// about 5 ms or less; `1/60 s` in one substep blows up. With `max_cfl` on, this is
+    /// the least a step runs.
     pub substeps: u32,
+    /// Largest distance a particle may travel in one substep, in kernel radii `h`
+    /// (a CFL number), `0` or `0.05..=2` (default: [`DEFAULT_MAX_CFL`] = `0.5`). Before
+    /// each step the solver takes `max(substeps, ⌈v·dt / (max_cfl·h)⌉)` substeps, where
+    /// `v` is the fastest particle, the pump's top speed and what gravity adds in `dt`.
+    /// The shipped scenes stay below it (the 15 m/s jet at 1/240 s moves 0.31 h), so it
+    /// only acts when a scene outruns its time step. `0` turns it off (fixed substeps).
+    pub max_cfl: f32,
+    /// Most substeps the CFL limit may ask for, `1..=1000`, never fewer than `substeps`
+    /// (default: [`DEFAULT_MAX_SUBSTEPS`] = `64`). Beyond it the step runs `max_substeps` and
+    /// clamps every velocity to the speed they can hold, `max_cfl·h·max_substeps/dt`,
+    /// and says so in the diagnostics (`clamped`, `speed_limit`).
+    pub max_substeps: u32,
 }
+
+/// Default CFL number of [`TimeParams::max_cfl`].
+pub const DEFAULT_MAX_CFL: f32 = 0.5;
+/// Default cap of [`TimeParams::max_substeps`].
+pub const DEFAULT_MAX_SUBSTEPS: u32 = 64;
 
 impl Default for TimeParams {
     fn default() -> Self {
         Self {
             dt: 1.0 / 60.0,
             substeps: 4,
+            max_cfl: DEFAULT_MAX_CFL,
+            max_substeps: DEFAULT_MAX_SUBSTEPS,
         }
     }
 }
 
 impl TimeParams {
-    /// Length of one substep, seconds.
+    /// The most substeps a step may take: `max(max_substeps, substeps)`.
+    pub fn substep_cap(&self) -> u32 {
+        self.max_substeps.max(self.substeps)
+    }
+
+    /// Length of one substep at the configured `substeps`, seconds.
     pub fn substep_dt(&self) -> f32 {
         self.dt / self.substeps as f32
     }
@@ -352,6 +377,18 @@ impl SceneParams {
             t.substep_dt(),
             t.substep_dt() >= 1e-6,
             "dt/substeps ≥ 1e-6 s",
+        )?;
+        check(
+            "time.max_cfl",
+            t.max_cfl,
+            t.max_cfl == 0.0 || (0.05..=2.0).contains(&t.max_cfl),
+            "0 (off) or 0.05..=2 kernel radii per substep",
+        )?;
+        check(
+            "time.max_substeps",
+            t.max_substeps,
+            (1..=1000).contains(&t.max_substeps),
+            "1..=1000",
         )?;
 
         let b = &self.basin;

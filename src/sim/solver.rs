@@ -46,28 +46,85 @@ pub(super) fn per_particle2<T: Send, U: Send>(
         });
 }
 
+/// How a step will be cut into substeps: a pure function of the state before it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct SubstepPlan {
+    /// Substeps to run.
+    pub substeps: u32,
+    /// Speed every particle is clamped to, m/s, when even the cap on substeps cannot
+    /// keep the fastest one within the CFL limit.
+    pub speed_limit: Option<f32>,
+}
+
 impl World {
-    /// Advances the scene by one step (`time.dt`, in `time.substeps` substeps) and
-    /// returns its diagnostics.
+    /// Advances the scene by one step (`time.dt`, in `time.substeps` substeps, or more
+    /// when the CFL limit `time.max_cfl` asks for them) and returns its diagnostics.
     pub fn step(&mut self) -> &StepDiagnostics {
         let start = self.clock.now();
         let mut times = StageTimes::default();
         let mut iterations = 0;
-        let substeps = self.params.time.substeps;
-        for s in 0..substeps {
-            iterations = iterations.max(self.substep(s + 1 == substeps, &mut times));
+        let plan = self.plan_substeps();
+        // Only the substep length changes; every stage reads it from `derived`.
+        self.derived.dt = self.params.time.dt / plan.substeps as f32;
+        let mut clamped = [0; 2];
+        for s in 0..plan.substeps {
+            let last = s + 1 == plan.substeps;
+            iterations =
+                iterations.max(self.substep(last, plan.speed_limit, &mut clamped, &mut times));
         }
         self.time += self.params.time.dt as f64;
         let t = self.clock.now();
         self.last = self.statistics(iterations, times);
+        self.last.substeps = plan.substeps;
+        [self.last.clamped, self.last.limited] = clamped;
+        self.last.speed_limit = plan.speed_limit.unwrap_or(0.0);
         self.last.stages.commit += self.clock.now() - t;
         self.last.step_time = self.clock.now() - start;
         self.step += 1;
         &self.last
     }
 
+    /// The substeps the next step takes: `max(substeps, ⌈v·dt / (max_cfl·h)⌉)`, capped at
+    /// `max_substeps`, with a speed limit beyond the cap. `v` bounds what a particle can
+    /// reach during the step: the fastest particle now (the last step's statistics, so
+    /// this costs nothing), the pump's top speed, and what gravity adds in `dt`.
+    pub(super) fn plan_substeps(&self) -> SubstepPlan {
+        let t = &self.params.time;
+        let fixed = SubstepPlan {
+            substeps: t.substeps,
+            speed_limit: None,
+        };
+        if t.max_cfl <= 0.0 {
+            return fixed;
+        }
+        let mut v = self.last.max_speed;
+        if self.derived.faucet.is_some() {
+            v = v.max(self.pump.speed + self.pump.jitter);
+        }
+        v += self.derived.gravity.length() * t.dt;
+        let reach = t.max_cfl * self.derived.kernels.h;
+        let cap = t.substep_cap();
+        let need = v * t.dt / reach;
+        if !need.is_finite() || need > cap as f32 {
+            return SubstepPlan {
+                substeps: cap,
+                speed_limit: Some(reach * cap as f32 / t.dt),
+            };
+        }
+        SubstepPlan {
+            substeps: (need.ceil() as u32).max(t.substeps),
+            speed_limit: None,
+        }
+    }
+
     /// One solver substep; returns the constraint iterations it ran.
-    fn substep(&mut self, last: bool, times: &mut StageTimes) -> u32 {
+    fn substep(
+        &mut self,
+        last: bool,
+        speed_limit: Option<f32>,
+        clamped: &mut [u32; 2],
+        times: &mut StageTimes,
+    ) -> u32 {
         let clock = self.clock.clone();
         let mut lap = clock.now();
         let mut mark = |slot: &mut std::time::Duration| {
@@ -77,10 +134,16 @@ impl World {
         };
 
         self.predict();
+        if let Some(limit) = speed_limit {
+            clamped[0] += self.limit_speed(limit);
+        }
         mark(&mut times.predict);
         self.find_neighbours();
         mark(&mut times.neighbours);
         let iterations = self.solve_density();
+        if self.params.time.max_cfl > 0.0 {
+            clamped[1] += self.limit_displacement();
+        }
         mark(&mut times.solve);
         self.update_velocities();
         mark(&mut times.velocity);
@@ -98,6 +161,65 @@ impl World {
         mark(&mut times.commit);
         self.substeps_done += 1;
         iterations
+    }
+
+    /// Scales every predicted velocity faster than `limit` down to it and re-predicts
+    /// that particle's position; returns how many were clamped. Runs only in a step the
+    /// CFL cap cannot hold, so a scene within its limits never pays for it.
+    fn limit_speed(&mut self, limit: f32) -> u32 {
+        let d = self.derived;
+        let p = &mut self.particles;
+        self.scratch
+            .pred
+            .par_iter_mut()
+            .zip(p.vel.par_iter_mut())
+            .zip(p.pos.par_iter())
+            .with_min_len(BLOCK)
+            .map(|((pred, v), &x)| {
+                let speed = v.length();
+                // A NaN speed compares as not `Less`/`Equal`, so it is caught too.
+                if !matches!(
+                    speed.partial_cmp(&limit),
+                    Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+                ) {
+                    *v = if speed.is_finite() {
+                        *v * (limit / speed)
+                    } else {
+                        Vec3A::ZERO
+                    };
+                    *pred = d.basin.clamp(x + d.dt * *v);
+                    1u32
+                } else {
+                    0
+                }
+            })
+            .sum()
+    }
+
+    /// Cuts any substep displacement `x* − x` longer than one kernel radius back to `h`;
+    /// returns how many were cut. PBF's correction linearises the constraint within the
+    /// kernel's reach: a longer one (a clump of particles on one point, a start at twice
+    /// the rest density) is outside it and would turn stored compression into speeds of
+    /// h per substep and more. Both ends are inside the basin, so the cut end is too.
+    /// Part of the CFL limit: off (and free) with `time.max_cfl = 0`.
+    fn limit_displacement(&mut self) -> u32 {
+        let h = self.derived.kernels.h;
+        self.scratch
+            .pred
+            .par_iter_mut()
+            .zip(self.particles.pos.par_iter())
+            .with_min_len(BLOCK)
+            .map(|(pred, &x)| {
+                let d = *pred - x;
+                let len2 = d.length_squared();
+                if len2 > h * h {
+                    *pred = x + d * (h / len2.sqrt());
+                    1u32
+                } else {
+                    0
+                }
+            })
+            .sum()
     }
 
     /// Explicit Euler: gravity (or the pump inside the faucet), `x* = x + dt·v`, and the
@@ -364,6 +486,10 @@ impl World {
                 0.0
             },
             neighbour_pairs: self.grid.blocks().iter().map(|b| b.pairs() as u64).sum(),
+            substeps: 0,
+            clamped: 0,
+            limited: 0,
+            speed_limit: 0.0,
             stages,
             step_time: Default::default(),
         }
