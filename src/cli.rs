@@ -57,6 +57,27 @@ pub struct SimulateArgs {
 pub enum BenchCommand {
     /// Particle-steps per second and time per stage, at each thread count.
     Step(BenchStepArgs),
+    /// Dam break against Martin & Moyce (1952): surge front Z = x/a over T = t·√(2g/a).
+    Dambreak(BenchDambreakArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchDambreakArgs {
+    /// The dam-break scene (its first block is the column, a wide and 2a high).
+    #[arg(long, default_value = "config/dam_break.toml")]
+    pub scene: PathBuf,
+    /// Directory for dambreak.csv (created if missing).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Frames (steps) to simulate; 50 frames of 1/60 s reach T = 3.7 for a = 1 m.
+    #[arg(long, default_value_t = 50)]
+    pub frames: u64,
+    /// Solver iterations to compare (at the scene's spacing).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
+    pub iterations: Vec<u32>,
+    /// Particle spacings to compare, m (at the scene's iterations).
+    #[arg(long, value_delimiter = ',', default_value = "0.1,0.075,0.05")]
+    pub spacings: Vec<f32>,
 }
 
 #[derive(Debug, Args)]

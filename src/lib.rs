@@ -23,3 +23,4 @@ pub mod config;
 pub mod frame;
 pub mod offline;
 pub mod sim;
+pub mod validation;

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cli::{BenchCommand, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
+use cli::{BenchCommand, BenchDambreakArgs, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
 use fountain::offline::{DiagnosticsCsv, write_positions};
 use fountain::sim::{MonotonicClock, World};
 
@@ -17,6 +17,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(args),
         Command::Bench(BenchCommand::Step(args)) => bench_step(args),
+        Command::Bench(BenchCommand::Dambreak(args)) => bench_dambreak(args),
     }
 }
 
@@ -138,5 +139,61 @@ fn bench_step(args: BenchStepArgs) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
+    use fountain::validation::{MARTIN_MOYCE_N2_2, rms_deviation, run_dam_break};
+    let scene = fountain::config::load_scene(&args.scene)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let series = run_dam_break(scene.clone(), args.frames)?;
+    let csv_path = args.out.join("dambreak.csv");
+    let mut csv = String::from("T,Z\n");
+    for (t, z) in &series {
+        csv += &format!("{t:.4},{z:.4}\n");
+    }
+    std::fs::write(&csv_path, csv)
+        .with_context(|| format!("cannot write {}", csv_path.display()))?;
+    let (rms, n) = rms_deviation(&series, &MARTIN_MOYCE_N2_2);
+    println!(
+        "{}: {} particles, {} frames; surge front vs Martin & Moyce (1952), n² = 2: RMS ΔZ = {rms:.3} over {n} of {} points; wrote {}",
+        scene.name,
+        World::new(scene.clone())?.len(),
+        args.frames,
+        MARTIN_MOYCE_N2_2.len(),
+        csv_path.display()
+    );
+    println!();
+    println!(
+        "| iterations | spacing (m) | particles | RMS ΔZ | Z at T≈2 (exp. 2.33 at 1.98) | wall s |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let mut variants: Vec<(u32, f32)> = args
+        .iterations
+        .iter()
+        .map(|&i| (i, scene.fluid.spacing))
+        .collect();
+    variants.extend(
+        args.spacings
+            .iter()
+            .filter(|&&s| s != scene.fluid.spacing)
+            .map(|&s| (scene.solver.iterations, s)),
+    );
+    let bar = ProgressBar::new(variants.len() as u64);
+    for (it, spacing) in variants {
+        let mut s = scene.clone();
+        s.solver.iterations = it;
+        s.fluid.spacing = spacing;
+        let n = World::new(s.clone())?.len();
+        let t0 = std::time::Instant::now();
+        let series = run_dam_break(s, args.frames)?;
+        let wall = t0.elapsed().as_secs_f64();
+        let (rms, _) = rms_deviation(&series, &MARTIN_MOYCE_N2_2);
+        let z2 = fountain::validation::interpolate(&series, 1.98).unwrap_or(f64::NAN);
+        bar.suspend(|| println!("| {it} | {spacing} | {n} | {rms:.3} | {z2:.2} | {wall:.1} |"));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
     Ok(())
 }
