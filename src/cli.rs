@@ -51,6 +51,19 @@ pub struct SimulateArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Quality preset: fast, balanced or accurate (substeps and iterations; overrides
+    /// the scene's).
+    #[arg(long)]
+    pub quality: Option<fountain::sim::Quality>,
+    /// Pace to real time (one step per `time.dt` of wall time) and let the real-time
+    /// governor lower the solver iterations when a step overruns and raise them again
+    /// with slack; the diagnostics CSV's `iterations` column shows its choice.
+    #[arg(long)]
+    pub governor: bool,
+    /// The fewest iterations the governor may go down to.
+    #[arg(long, default_value_t = 1, requires = "governor",
+          value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub governor_floor: u32,
 }
 
 #[derive(Debug, Subcommand)]
@@ -59,6 +72,35 @@ pub enum BenchCommand {
     Step(BenchStepArgs),
     /// Dam break against Martin & Moyce (1952): surge front Z = x/a over T = t·√(2g/a).
     Dambreak(BenchDambreakArgs),
+    /// Speed against accuracy: sweep iterations, time step and spacing; cost, errors and
+    /// the Pareto front (trade.csv, trade.md, trade.png), and what each effect costs.
+    Trade(BenchTradeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTradeArgs {
+    /// Scene to sweep: a fountain (observable: jet height) or, with the pump off, a dam
+    /// break (observable: surge front).
+    #[arg(long, default_value = "config/fountain_small.toml")]
+    pub scene: PathBuf,
+    /// Directory for trade.csv, trade.md, trade.png (created if missing).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Constraint iterations to sweep.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16")]
+    pub iterations: Vec<u32>,
+    /// Substep rates to sweep, Hz (the time step is 1/rate).
+    #[arg(long, value_delimiter = ',', default_value = "240,120,60,30")]
+    pub rates: Vec<u32>,
+    /// Particle spacings to sweep, m.
+    #[arg(long, value_delimiter = ',', default_value = "0.2,0.14,0.1")]
+    pub spacings: Vec<f32>,
+    /// Simulated seconds per run (default: 1 for a fountain, 0.75 for a dam break).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Skip the cost of each effect.
+    #[arg(long)]
+    pub no_effects: bool,
 }
 
 #[derive(Debug, Args)]

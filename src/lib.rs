@@ -22,5 +22,7 @@ pub mod bench;
 pub mod config;
 pub mod frame;
 pub mod offline;
+pub mod plot_font;
 pub mod sim;
+pub mod trade;
 pub mod validation;

@@ -8,7 +8,10 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cli::{BenchCommand, BenchDambreakArgs, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
+use cli::{
+    BenchCommand, BenchDambreakArgs, BenchStepArgs, BenchTradeArgs, Cli, Command, SimulateArgs,
+    WorldArgs,
+};
 use fountain::offline::{DiagnosticsCsv, write_positions};
 use fountain::sim::{MonotonicClock, World};
 
@@ -18,6 +21,7 @@ fn main() -> Result<()> {
         Command::Simulate(args) => simulate(args),
         Command::Bench(BenchCommand::Step(args)) => bench_step(args),
         Command::Bench(BenchCommand::Dambreak(args)) => bench_dambreak(args),
+        Command::Bench(BenchCommand::Trade(args)) => bench_trade(args),
     }
 }
 
@@ -30,16 +34,26 @@ fn thread_pool(threads: Option<u32>) -> Result<rayon::ThreadPool> {
 }
 
 fn load_world(args: &WorldArgs) -> Result<World> {
+    load_world_at(args, None)
+}
+
+/// The scene of `args`, at a quality preset if one is given.
+fn load_world_at(args: &WorldArgs, quality: Option<fountain::sim::Quality>) -> Result<World> {
     let mut scene = fountain::config::load_scene(&args.scene)?;
     if let Some(seed) = args.seed {
         scene.seed = seed;
+    }
+    if let Some(q) = quality {
+        q.apply(&mut scene);
     }
     Ok(World::new(scene)?.with_clock(Arc::new(MonotonicClock::default())))
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
+    use fountain::sim::governor::{Governor, GovernorParams};
+    use std::time::{Duration, Instant};
     let pool = thread_pool(args.world.threads)?;
-    let mut world = load_world(&args.world)?;
+    let mut world = load_world_at(&args.world, args.quality)?;
     let mut csv = args
         .diagnostics
         .as_ref()
@@ -58,12 +72,42 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     bar.set_message(world.params().name.clone());
-    let started = std::time::Instant::now();
+    let dt = Duration::from_secs_f64(world.params().time.dt as f64);
+    let mut governor = args.governor.then(|| {
+        let mut p = GovernorParams::new(dt, world.params().solver.iterations);
+        p.floor = args.governor_floor;
+        Governor::new(p)
+    });
+    let (mut late, mut it_sum, mut it_min, mut it_max) = (0u64, 0u64, u32::MAX, 0u32);
+    let started = Instant::now();
     pool.install(|| -> Result<()> {
-        for _ in 0..args.steps {
-            let d = world.step();
+        // Real-time schedule: step k ends no earlier than `anchor + (k − anchor_k)·dt`.
+        // A step that finishes more than one dt late re-anchors the schedule instead of
+        // racing to catch up.
+        let (mut anchor, mut anchor_k) = (Instant::now(), 0u64);
+        for k in 0..args.steps {
+            let t0 = Instant::now();
+            let d = *world.step();
+            let wall = t0.elapsed();
             if let Some(csv) = csv.as_mut() {
-                csv.row(d)?;
+                csv.row(&d)?;
+            }
+            it_sum += d.iterations as u64;
+            it_min = it_min.min(d.iterations);
+            it_max = it_max.max(d.iterations);
+            if let Some(g) = governor.as_mut() {
+                world.set_iterations(g.observe(wall))?;
+                let due = anchor + dt * (k + 1 - anchor_k) as u32;
+                let now = Instant::now();
+                if due > now {
+                    std::thread::sleep(due - now);
+                } else {
+                    late += 1;
+                    if now - due > dt {
+                        (anchor, anchor_k) = (now, k + 1);
+                    }
+                }
+                bar.set_message(format!("{} ({} it)", world.params().name, g.iterations()));
             }
             bar.inc(1);
         }
@@ -91,6 +135,17 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             d.mean_error,
             d.max_speed,
         );
+        if governor.is_some() && args.steps > 0 {
+            eprintln!(
+                "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps late, iterations {}..={} (mean {:.2})",
+                d.time / wall,
+                late,
+                args.steps,
+                it_min,
+                it_max,
+                it_sum as f64 / args.steps as f64,
+            );
+        }
     }
     Ok(())
 }
@@ -196,4 +251,147 @@ fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     Ok(())
+}
+
+fn bench_trade(args: BenchTradeArgs) -> Result<()> {
+    use fountain::trade::{Observable, TradePoint, configure, run};
+    let scene = fountain::config::load_scene(&args.scene)?;
+    let observable = Observable::of(&scene)?;
+    let duration = args.duration.unwrap_or(match observable {
+        Observable::JetHeight { .. } => 1.0,
+        Observable::SurgeFront(_) => 0.75,
+    });
+    anyhow::ensure!(
+        duration.is_finite() && duration > 0.0 && duration <= 60.0,
+        "--duration must be within 0..=60 s, got {duration}"
+    );
+    anyhow::ensure!(
+        !args.iterations.is_empty() && !args.rates.is_empty() && !args.spacings.is_empty(),
+        "--iterations, --rates and --spacings need at least one value each"
+    );
+    anyhow::ensure!(
+        args.rates.iter().all(|&r| (10..=100_000).contains(&r)),
+        "--rates must be within 10..=100000 Hz"
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+
+    // The reference: finer than any sweep point on every axis that is cheap to refine.
+    let max_it = *args.iterations.iter().max().expect("checked non-empty");
+    let max_rate = *args.rates.iter().max().expect("checked non-empty");
+    let min_spacing = args.spacings.iter().copied().fold(f32::INFINITY, f32::min);
+    let ref_scene = configure(&scene, 2 * max_it, 0.5 / max_rate as f32, min_spacing);
+    let total = args.iterations.len() * args.rates.len() * args.spacings.len();
+    let bar = ProgressBar::new(total as u64 + 1);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} runs, eta {eta}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(format!("{}: reference", scene.name));
+    let reference = run(ref_scene.clone(), duration)?;
+    bar.inc(1);
+    let mut points = Vec::new();
+    for &spacing in &args.spacings {
+        for &rate in &args.rates {
+            for &it in &args.iterations {
+                bar.set_message(format!("{}: {it} it, 1/{rate} s, {spacing} m", scene.name));
+                let s = configure(&scene, it, 1.0 / rate as f32, spacing);
+                let r = run(s.clone(), duration)?;
+                points.push(TradePoint::new(&s, &r, &reference));
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+
+    let name = observable.name();
+    let mut md = format!(
+        "# Speed against accuracy: {}\n\n{duration} simulated s per run; observable: {name}, RMS deviation from a reference run ({} iterations, dt 1/{} s, spacing {min_spacing} m, {} particles) in % of its mean. Pareto front (cost against {name} error) marked *.\n\n",
+        scene.name,
+        2 * max_it,
+        2 * max_rate,
+        reference.particles,
+    );
+    md += &fountain::trade::markdown_table(&points, name);
+    if !args.no_effects {
+        md += &effects_table(&scene, &reference, duration)?;
+    }
+    let csv = args.out.join("trade.csv");
+    fountain::trade::write_csv(&csv, &points)?;
+    let md_path = args.out.join("trade.md");
+    std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
+    let png = args.out.join("trade.png");
+    fountain::trade::plot_pareto(
+        &png,
+        &points,
+        &format!("{}: cost against {name} error", scene.name),
+        name,
+    )?;
+    println!("{md}");
+    eprintln!(
+        "wrote {}, {}, {}",
+        csv.display(),
+        md_path.display(),
+        png.display()
+    );
+    Ok(())
+}
+
+/// What each effect costs: the scene's own point with every effect on, then with each
+/// switched off in turn, then all off.
+fn effects_table(
+    scene: &fountain::sim::SceneParams,
+    reference: &fountain::trade::Run,
+    duration: f64,
+) -> Result<String> {
+    use fountain::trade::{configure, observable_error, run};
+    let base = configure(
+        scene,
+        scene.solver.iterations,
+        scene.time.substep_dt(),
+        scene.fluid.spacing,
+    );
+    let mut variants: Vec<(&str, fountain::sim::SceneParams)> = vec![("all on", base.clone())];
+    let mut off = |name, f: fn(&mut fountain::sim::SceneParams)| {
+        let mut s = base.clone();
+        f(&mut s);
+        variants.push((name, s));
+    };
+    off("s_corr off", |s| s.tensile.enabled = false);
+    off("vorticity off", |s| s.vorticity.enabled = false);
+    off("viscosity off", |s| s.viscosity.enabled = false);
+    off("all three off", |s| {
+        s.tensile.enabled = false;
+        s.vorticity.enabled = false;
+        s.viscosity.enabled = false;
+    });
+    let bar = ProgressBar::new(variants.len() as u64);
+    let mut rows = Vec::new();
+    for (name, s) in variants {
+        bar.set_message(name);
+        let r = run(s, duration)?;
+        rows.push((
+            name,
+            r.ms_per_sim_second(),
+            r.mean_error,
+            observable_error(&r.series, &reference.series),
+        ));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let all_on = rows[0].1;
+    let mut md = format!(
+        "\n## What each effect costs\n\nAt the scene's own point ({} iterations, dt 1/{:.0} s, spacing {} m), {duration} simulated s.\n\n| variant | ms per sim s | saved vs all on | mean error % | observable error % |\n|---|---|---|---|---|\n",
+        scene.solver.iterations,
+        1.0 / scene.time.substep_dt(),
+        scene.fluid.spacing,
+    );
+    for (name, ms, mean, obs) in rows {
+        md += &format!(
+            "| {name} | {ms:.0} | {:.1} % | {mean:.3} | {obs:.2} |\n",
+            100.0 * (all_on - ms) / all_on
+        );
+    }
+    Ok(md)
 }

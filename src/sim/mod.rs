@@ -5,10 +5,12 @@
 pub mod boundary;
 pub mod diagnostics;
 pub mod fountain;
+pub mod governor;
 pub mod grid;
 pub mod kernel;
 pub mod params;
 pub mod particles;
+pub mod quality;
 mod solver;
 mod viscosity;
 mod vorticity;
@@ -25,6 +27,7 @@ pub use grid::Grid;
 pub use kernel::Kernels;
 pub use params::{InvalidParam, SceneParams};
 pub use particles::Particles;
+pub use quality::Quality;
 
 use crate::frame::Particle;
 

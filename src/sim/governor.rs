@@ -1,0 +1,216 @@
+//! The real-time governor: keeps a paced run in real time by trading solver iterations
+//! for speed. Pure: it is given each step's wall time and answers with the iterations
+//! for the next step, so a test drives it with synthetic timings and the node loop (or
+//! `fountain simulate --governor`) with measured ones.
+//!
+//! Lowering is immediate (an overrun is late already), raising needs `patience`
+//! consecutive steps of slack: the band between `slack` and `1.0` of the budget is the
+//! hysteresis that stops it oscillating between two counts.
+
+use std::time::Duration;
+
+/// How the governor decides.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GovernorParams {
+    /// Wall time a step may take: the simulated `dt` for real time.
+    pub budget: Duration,
+    /// Fewest iterations it will go down to (default: `1`).
+    pub floor: u32,
+    /// Most iterations it will go up to (default: the scene's `solver.iterations`).
+    pub ceiling: u32,
+    /// A step slower than this fraction of the budget lowers the iterations (default:
+    /// `0.9`, leaving room for publishing).
+    pub overrun: f32,
+    /// A step faster than this fraction of the budget counts as slack (default: `0.6`).
+    pub slack: f32,
+    /// Consecutive slack steps before it raises by one (default: `10`).
+    pub patience: u32,
+}
+
+impl GovernorParams {
+    /// The defaults for a scene stepping `dt` s at up to `ceiling` iterations.
+    pub fn new(budget: Duration, ceiling: u32) -> Self {
+        Self {
+            budget,
+            floor: 1,
+            ceiling: ceiling.max(1),
+            overrun: 0.9,
+            slack: 0.6,
+            patience: 10,
+        }
+    }
+}
+
+/// What the governor chose after a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Choice {
+    /// Keep the iterations.
+    Hold,
+    /// The step overran: fewer iterations.
+    Lower,
+    /// Enough slack for long enough: one more iteration.
+    Raise,
+    /// The step overran at the floor: it cannot keep real time.
+    Behind,
+}
+
+/// The governor's state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Governor {
+    params: GovernorParams,
+    iterations: u32,
+    slack_steps: u32,
+    last: Choice,
+}
+
+impl Governor {
+    /// Starts at the ceiling.
+    pub fn new(params: GovernorParams) -> Self {
+        let floor = params.floor.clamp(1, params.ceiling.max(1));
+        let params = GovernorParams { floor, ..params };
+        Self {
+            iterations: params.ceiling.max(floor),
+            params,
+            slack_steps: 0,
+            last: Choice::Hold,
+        }
+    }
+
+    /// Iterations for the next step.
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// The last choice.
+    pub fn last_choice(&self) -> Choice {
+        self.last
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &GovernorParams {
+        &self.params
+    }
+
+    /// Takes the wall time of the step just run (at [`Governor::iterations`]) and
+    /// returns the iterations for the next one. An overrun scales the iterations by the
+    /// budget's share of the step time (the solve is most of a step, so cost is about
+    /// proportional), by at least one, down to the floor.
+    pub fn observe(&mut self, step_wall: Duration) -> u32 {
+        let p = &self.params;
+        let budget = p.budget.as_secs_f64().max(1e-9);
+        let load = step_wall.as_secs_f64() / budget;
+        self.last = if load > p.overrun as f64 {
+            self.slack_steps = 0;
+            if self.iterations <= p.floor {
+                Choice::Behind
+            } else {
+                let scaled = (self.iterations as f64 * p.overrun as f64 / load).floor() as u32;
+                self.iterations = scaled.min(self.iterations - 1).max(p.floor);
+                Choice::Lower
+            }
+        } else if load < p.slack as f64 {
+            self.slack_steps += 1;
+            if self.slack_steps >= p.patience && self.iterations < p.ceiling {
+                self.slack_steps = 0;
+                self.iterations += 1;
+                Choice::Raise
+            } else {
+                Choice::Hold
+            }
+        } else {
+            self.slack_steps = 0;
+            Choice::Hold
+        };
+        self.iterations
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(v: f64) -> Duration {
+        Duration::from_secs_f64(v * 1e-3)
+    }
+
+    /// A machine whose step costs `fixed + per_iteration · iterations` ms.
+    fn simulate(g: &mut Governor, fixed: f64, per_it: f64, steps: usize) -> Vec<u32> {
+        (0..steps)
+            .map(|_| {
+                let wall = ms(fixed + per_it * g.iterations() as f64);
+                g.observe(wall)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_overrun_lowers_and_slack_raises_after_patience() {
+        let mut g = Governor::new(GovernorParams::new(ms(16.0), 8));
+        assert_eq!(g.iterations(), 8);
+        // 32 ms at 8 iterations: twice the budget. 8 · 0.9/2 = 3.6 → 3.
+        assert_eq!(g.observe(ms(32.0)), 3);
+        assert_eq!(g.last_choice(), Choice::Lower);
+        // A slight overrun still lowers by at least one.
+        assert_eq!(g.observe(ms(15.0)), 2);
+        // Slack: nothing for patience − 1 steps, then one more.
+        for _ in 0..9 {
+            assert_eq!(g.observe(ms(2.0)), 2);
+            assert_eq!(g.last_choice(), Choice::Hold);
+        }
+        assert_eq!(g.observe(ms(2.0)), 3);
+        assert_eq!(g.last_choice(), Choice::Raise);
+    }
+
+    #[test]
+    fn the_band_between_slack_and_overrun_holds_and_resets_patience() {
+        let mut g = Governor::new(GovernorParams::new(ms(10.0), 6));
+        g.observe(ms(20.0)); // 6 → 2
+        assert_eq!(g.iterations(), 2);
+        for _ in 0..9 {
+            g.observe(ms(1.0));
+        }
+        g.observe(ms(7.0)); // in the band: patience starts over
+        for _ in 0..9 {
+            assert_eq!(g.observe(ms(1.0)), 2);
+        }
+        assert_eq!(g.observe(ms(1.0)), 3);
+    }
+
+    #[test]
+    fn it_never_goes_below_the_floor_or_above_the_ceiling() {
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.floor = 2;
+        let mut g = Governor::new(p);
+        for _ in 0..5 {
+            assert!(g.observe(ms(100.0)) >= 2);
+        }
+        assert_eq!(g.iterations(), 2);
+        assert_eq!(g.last_choice(), Choice::Behind);
+        for _ in 0..100 {
+            assert!(g.observe(ms(0.1)) <= 4);
+        }
+        assert_eq!(g.iterations(), 4);
+    }
+
+    #[test]
+    fn it_settles_without_oscillating_on_a_linear_cost_machine() {
+        // 4 ms fixed + 1.5 ms per iteration, 16 ms budget: 7 iterations take 14.5 ms
+        // (over 0.9 · 16 = 14.4), 6 take 13 ms (in the band). It must settle at 6.
+        let mut g = Governor::new(GovernorParams::new(ms(16.0), 16));
+        let its = simulate(&mut g, 4.0, 1.5, 200);
+        assert!(its[100..].iter().all(|&i| i == 6), "{:?}", &its[..40]);
+        // On a machine with lots of slack it climbs back to the ceiling.
+        let mut g = Governor::new(GovernorParams::new(ms(16.0), 16));
+        g.observe(ms(100.0));
+        let its = simulate(&mut g, 0.5, 0.1, 400);
+        assert_eq!(*its.last().unwrap(), 16);
+    }
+
+    #[test]
+    fn a_floor_above_the_ceiling_is_clamped() {
+        let mut p = GovernorParams::new(ms(10.0), 3);
+        p.floor = 9;
+        let g = Governor::new(p);
+        assert_eq!((g.iterations(), g.params().floor), (3, 3));
+    }
+}

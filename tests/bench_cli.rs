@@ -1,0 +1,179 @@
+//! `fountain bench trade`, `fountain bench dambreak`, `simulate --quality` and
+//! `simulate --governor` as a user runs them, on tiny sweeps: the documented files and
+//! columns, and clear errors for bad flags.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs the binary; kills it by pid if it outlives `limit` (a hang, not a speed check).
+fn fountain(args: &[&str], limit: Duration) -> (bool, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fountain"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start fountain");
+    let start = Instant::now();
+    loop {
+        if child.try_wait().expect("wait").is_some() {
+            break;
+        }
+        if start.elapsed() > limit {
+            child.kill().expect("kill");
+            child.wait().expect("reap");
+            panic!("fountain {args:?} still running after {limit:?}: killed");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().expect("output");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("fountain-bench-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const LIMIT: Duration = Duration::from_secs(300);
+
+#[test]
+fn trade_writes_the_documented_csv_table_and_plot() {
+    let out = tmp("trade");
+    let (ok, stdout, stderr) = fountain(
+        &[
+            "bench",
+            "trade",
+            "--out",
+            out.to_str().unwrap(),
+            "--iterations",
+            "1,2",
+            "--rates",
+            "120,60",
+            "--spacings",
+            "0.2",
+            "--duration",
+            "0.1",
+            "--no-effects",
+        ],
+        LIMIT,
+    );
+    assert!(ok, "{stderr}");
+    let csv = std::fs::read_to_string(out.join("trade.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(
+        lines[0],
+        "iterations,dt,spacing,particles,ms_per_sim_second,particle_steps_per_s,mean_error,max_error,observable_error"
+    );
+    assert_eq!(lines.len(), 5, "{csv}");
+    for line in &lines[1..] {
+        let cols: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
+        assert_eq!(cols.len(), 9);
+        assert!(cols.iter().all(|c| c.is_finite()), "{line}");
+        assert!(cols[4] > 0.0 && cols[5] > 0.0, "{line}");
+        assert_eq!(cols[2], 0.2);
+    }
+    assert!(stdout.contains("| iterations |") && stdout.contains("jet height"));
+    let md = std::fs::read_to_string(out.join("trade.md")).unwrap();
+    assert!(md.contains('*'), "a Pareto front is marked: {md}");
+    let png = std::fs::read(out.join("trade.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+#[test]
+fn dambreak_writes_t_and_z_per_frame_and_the_deviation() {
+    let out = tmp("dam");
+    let (ok, stdout, stderr) = fountain(
+        &[
+            "bench",
+            "dambreak",
+            "--out",
+            out.to_str().unwrap(),
+            "--frames",
+            "20",
+            "--iterations",
+            "1",
+            "--spacings",
+            "0.2",
+        ],
+        LIMIT,
+    );
+    assert!(ok, "{stderr}");
+    let csv = std::fs::read_to_string(out.join("dambreak.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "T,Z");
+    assert_eq!(lines.len(), 1 + 21, "t = 0 and 20 frames: {csv}");
+    let rows: Vec<(f64, f64)> = lines[1..]
+        .iter()
+        .map(|l| {
+            let (t, z) = l.split_once(',').unwrap();
+            (t.parse().unwrap(), z.parse().unwrap())
+        })
+        .collect();
+    assert_eq!(rows[0], (0.0, 1.0), "the column's front starts at Z = 1");
+    assert!(rows.windows(2).all(|w| w[1].0 > w[0].0));
+    assert!(rows[20].1 > 1.2, "the front moved: {rows:?}");
+    assert!(
+        stdout.contains("Martin & Moyce") && stdout.contains("RMS"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn simulate_with_the_governor_and_a_preset_reports_iterations() {
+    let csv = tmp("gov").join("d.csv");
+    let (ok, _, stderr) = fountain(
+        &[
+            "simulate",
+            "--scene",
+            "config/fountain_small.toml",
+            "--steps",
+            "6",
+            "--quality",
+            "fast",
+            "--governor",
+            "--diagnostics",
+            csv.to_str().unwrap(),
+        ],
+        LIMIT,
+    );
+    assert!(ok, "{stderr}");
+    assert!(stderr.contains("governor: real-time factor"), "{stderr}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    for line in text.lines().skip(1) {
+        let cols: Vec<&str> = line.split(',').collect();
+        let it: u32 = cols[7].parse().unwrap();
+        assert!(
+            (1..=2).contains(&it),
+            "fast runs at most 2 iterations: {line}"
+        );
+        assert_eq!(cols[12], "2", "fast takes 2 substeps: {line}");
+    }
+}
+
+#[test]
+fn bad_bench_flags_get_a_clear_error() {
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["simulate", "--steps", "1", "--quality", "fastest"],
+            "fast, balanced, accurate",
+        ),
+        (&["bench", "trade", "--rates", "5"], "--rates"),
+        (&["bench", "trade", "--duration=-1"], "--duration"),
+        (
+            &["bench", "dambreak", "--scene", "config/no-such.toml"],
+            "config/no-such.toml",
+        ),
+    ];
+    for (args, want) in cases {
+        let (ok, _, stderr) = fountain(args, LIMIT);
+        assert!(!ok, "{args:?} succeeded");
+        assert!(stderr.contains(want), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
