@@ -101,6 +101,10 @@ pub struct BenchTradeArgs {
     /// Skip the cost of each effect.
     #[arg(long)]
     pub no_effects: bool,
+    /// Runs per point; the fastest is kept (the machine may be shared). The effects'
+    /// costs always take the fastest of at least 3.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub repeat: u32,
 }
 
 #[derive(Debug, Args)]

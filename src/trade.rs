@@ -127,6 +127,9 @@ pub struct Run {
     pub mean_error: f64,
     /// Largest compression error of any step, %.
     pub max_error: f64,
+    /// Wall time of each solver stage, summed over the steps. Their shares are robust
+    /// on a shared machine, where whole-run wall times from different moments are not.
+    pub stages: crate::sim::StageTimes,
 }
 
 impl Run {
@@ -145,7 +148,8 @@ impl Run {
 pub fn run(scene: SceneParams, duration: f64) -> Result<Run, InvalidParam> {
     let obs = Observable::of(&scene)?;
     let steps = (duration / scene.time.dt as f64).ceil().max(1.0) as u64;
-    let mut world = World::new(scene)?;
+    let mut world =
+        World::new(scene)?.with_clock(std::sync::Arc::new(crate::sim::MonotonicClock::default()));
     let mut r = Run {
         series: vec![(0.0, obs.measure(&world))],
         particles: world.len(),
@@ -161,6 +165,14 @@ pub fn run(scene: SceneParams, duration: f64) -> Result<Run, InvalidParam> {
         r.substeps += d.substeps as u64;
         err_sum += d.mean_error as f64;
         r.max_error = r.max_error.max(d.max_error as f64);
+        let (a, b) = (&mut r.stages, &d.stages);
+        a.predict += b.predict;
+        a.neighbours += b.neighbours;
+        a.solve += b.solve;
+        a.velocity += b.velocity;
+        a.vorticity += b.vorticity;
+        a.viscosity += b.viscosity;
+        a.commit += b.commit;
         r.series.push((world.time(), obs.measure(&world)));
     }
     r.wall = wall;

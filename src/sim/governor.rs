@@ -4,8 +4,13 @@
 //! `fountain simulate --governor`) with measured ones.
 //!
 //! Lowering is immediate (an overrun is late already), raising needs `patience`
-//! consecutive steps of slack: the band between `slack` and `1.0` of the budget is the
-//! hysteresis that stops it oscillating between two counts.
+//! consecutive steps of slack: the band between `slack` and `overrun` of the budget is
+//! the hysteresis that stops it oscillating between two counts.
+//!
+//! The node loop (`fountain run`) is being built separately and does not call it yet;
+//! it is meant to call [`Governor::observe`] after each step and
+//! [`World::set_iterations`](super::World::set_iterations) with the answer, as
+//! `fountain simulate --governor` does today.
 
 use std::time::Duration;
 

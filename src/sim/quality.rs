@@ -12,15 +12,15 @@ use super::SceneParams;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
     /// 2 substeps of 1/120 s, 2 iterations. Measured on `fountain_small` (1,600
-    /// particles): mean density error 0.39 % (max 8 %) at about a quarter of
-    /// `balanced`'s cost.
+    /// particles): mean density error 0.39 % (max 8 %) for a quarter of `balanced`'s
+    /// solver work (0.2–0.6 of its wall time on a shared machine).
     Fast,
     /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting. Mean error
     /// 0.11 % (max 3 %).
     Balanced,
     /// 4 substeps of 1/240 s, 16 iterations: mean error 0.11 % (max 2.4 %), and the
     /// jet closest to the converged reference (12 % off, against 74 % for `balanced`),
-    /// at about 3–5 times `balanced`'s cost.
+    /// at 2.5–4.6 times `balanced`'s wall time.
     Accurate,
 }
 
