@@ -180,7 +180,7 @@ fn one_and_a_hundred_iterations_hold() {
 
 #[test]
 fn tiny_and_huge_relaxation_hold() {
-    for eps in [1e-3, 1e9] {
+    for eps in [1e-9, 1e-3, 1e9] {
         let mut s = base();
         s.solver.relaxation = eps;
         run_default(s, 20, &format!("relaxation {eps}"));
