@@ -51,12 +51,79 @@ pub struct SimulateArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Quality preset: fast, balanced or accurate (substeps and iterations; overrides
+    /// the scene's).
+    #[arg(long)]
+    pub quality: Option<fountain::sim::Quality>,
+    /// Pace to real time (one step per `time.dt` of wall time) and let the real-time
+    /// governor lower the solver iterations when a step overruns and raise them again
+    /// with slack; the diagnostics CSV's `iterations` column shows its choice.
+    #[arg(long)]
+    pub governor: bool,
+    /// The fewest iterations the governor may go down to.
+    #[arg(long, default_value_t = 1, requires = "governor",
+          value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub governor_floor: u32,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Particle-steps per second and time per stage, at each thread count.
     Step(BenchStepArgs),
+    /// Dam break against Martin & Moyce (1952): surge front Z = x/a over T = t·√(2g/a).
+    Dambreak(BenchDambreakArgs),
+    /// Speed against accuracy: sweep iterations, time step and spacing; cost, errors and
+    /// the Pareto front (trade.csv, trade.md, trade.png), and what each effect costs.
+    Trade(BenchTradeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTradeArgs {
+    /// Scene to sweep: a fountain (observable: jet height) or, with the pump off, a dam
+    /// break (observable: surge front).
+    #[arg(long, default_value = "config/fountain_small.toml")]
+    pub scene: PathBuf,
+    /// Directory for trade.csv, trade.md, trade.png (created if missing).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Constraint iterations to sweep.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16")]
+    pub iterations: Vec<u32>,
+    /// Substep rates to sweep, Hz (the time step is 1/rate).
+    #[arg(long, value_delimiter = ',', default_value = "240,120,60,30")]
+    pub rates: Vec<u32>,
+    /// Particle spacings to sweep, m.
+    #[arg(long, value_delimiter = ',', default_value = "0.2,0.14,0.1")]
+    pub spacings: Vec<f32>,
+    /// Simulated seconds per run (default: 1 for a fountain, 0.75 for a dam break).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Skip the cost of each effect.
+    #[arg(long)]
+    pub no_effects: bool,
+    /// Runs per point; the fastest is kept (the machine may be shared). The effects'
+    /// costs always take the fastest of at least 3.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub repeat: u32,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchDambreakArgs {
+    /// The dam-break scene (its first block is the column, a wide and 2a high).
+    #[arg(long, default_value = "config/dam_break.toml")]
+    pub scene: PathBuf,
+    /// Directory for dambreak.csv (created if missing).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Frames (steps) to simulate; 50 frames of 1/60 s reach T = 3.7 for a = 1 m.
+    #[arg(long, default_value_t = 50)]
+    pub frames: u64,
+    /// Solver iterations to compare (at the scene's spacing).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
+    pub iterations: Vec<u32>,
+    /// Particle spacings to compare, m (at the scene's iterations).
+    #[arg(long, value_delimiter = ',', default_value = "0.1,0.075,0.05")]
+    pub spacings: Vec<f32>,
 }
 
 #[derive(Debug, Args)]

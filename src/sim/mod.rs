@@ -5,10 +5,12 @@
 pub mod boundary;
 pub mod diagnostics;
 pub mod fountain;
+pub mod governor;
 pub mod grid;
 pub mod kernel;
 pub mod params;
 pub mod particles;
+pub mod quality;
 pub mod simd;
 mod solver;
 mod viscosity;
@@ -26,6 +28,7 @@ pub use grid::Grid;
 pub use kernel::Kernels;
 pub use params::{InvalidParam, SceneParams};
 pub use particles::Particles;
+pub use quality::Quality;
 
 use crate::frame::Particle;
 
