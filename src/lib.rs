@@ -22,4 +22,6 @@ pub mod bench;
 pub mod config;
 pub mod frame;
 pub mod offline;
+pub mod plot;
+pub mod render;
 pub mod sim;

@@ -8,7 +8,9 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cli::{BenchCommand, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
+use cli::{
+    BenchCommand, BenchStepArgs, Cli, Command, PlotArgs, RenderArgs, SimulateArgs, WorldArgs,
+};
 use fountain::offline::{DiagnosticsCsv, write_positions};
 use fountain::sim::{MonotonicClock, World};
 
@@ -17,6 +19,8 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(args),
         Command::Bench(BenchCommand::Step(args)) => bench_step(args),
+        Command::Render(args) => render(args),
+        Command::Plot(args) => plot(args),
     }
 }
 
@@ -34,6 +38,22 @@ fn load_world(args: &WorldArgs) -> Result<World> {
         scene.seed = seed;
     }
     Ok(World::new(scene)?.with_clock(Arc::new(MonotonicClock::default())))
+}
+
+fn progress_bar(len: u64, quiet: bool) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(len)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
+    );
+    bar
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
@@ -138,5 +158,109 @@ fn bench_step(args: BenchStepArgs) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    use fountain::render::{
+        FrameWriter, RenderOptions, Renderer, Selection, SimulationFrames, open_mcap_frames,
+        render_frames,
+    };
+    if let Some(path) = &args.mcap {
+        open_mcap_frames(path)?;
+    }
+    let (Some(scene), Some(steps)) = (args.scene.clone(), args.steps) else {
+        anyhow::bail!("give --scene FILE --steps N (or --mcap FILE.mcap)");
+    };
+    let selection = match (args.frame, args.every) {
+        (Some(k), _) => Selection::Step(k),
+        (None, Some(k)) => Selection::Every(k),
+        (None, None) => Selection::Last,
+    };
+    if let Selection::Step(k) = selection
+        && k >= steps
+    {
+        anyhow::bail!(
+            "--frame {k} is beyond the run: --steps {steps} gives frames 0 to {}",
+            steps - 1
+        );
+    }
+    let pool = thread_pool(args.threads)?;
+    let world = load_world(&WorldArgs {
+        scene,
+        seed: args.seed,
+        threads: args.threads,
+    })?;
+    let spacing = world.params().fluid.spacing;
+    let dt = world.params().time.dt as f64;
+    let name = world.params().name.clone();
+    let particles = world.len();
+    let mut source = SimulationFrames::new(world, steps);
+    let mut opts = RenderOptions::new(fountain::render::FrameSource::basin(&source));
+    opts.size = args.size;
+    opts.camera = fountain::render::Camera {
+        azimuth_deg: args.azimuth,
+        elevation_deg: args.elevation,
+        zoom: args.zoom,
+    };
+    opts.color_by = args.color_by;
+    opts.color_range = args.color_range;
+    opts.particle_radius = args.radius.unwrap_or(0.75 * spacing);
+    opts.draw_basin = !args.no_basin;
+    let mut renderer = Renderer::new(opts).context("invalid render option")?;
+    let every = args.every.unwrap_or(1);
+    let delay_cs = (dt * every as f64 * 100.0).round().clamp(2.0, 65535.0) as u16;
+    let mut out = FrameWriter::create(
+        &args.output,
+        args.size,
+        matches!(selection, Selection::Every(_)),
+        delay_cs,
+    )?;
+    let run_steps = match selection {
+        Selection::Step(k) => k + 1,
+        _ => steps,
+    };
+    let bar = progress_bar(run_steps, args.quiet);
+    bar.set_message(name.clone());
+    let times = pool.install(|| {
+        render_frames(&mut source, selection, &mut renderer, &mut out, |_| {
+            bar.inc(1)
+        })
+    })?;
+    bar.finish_and_clear();
+    let written = out.finish()?;
+    if !args.quiet {
+        let per = |d: std::time::Duration| d.as_secs_f64() * 1e3 / times.frames.max(1) as f64;
+        eprintln!(
+            "{name}: {} frame(s) of {particles} particles at {} drawn in {:.1} ms/frame, written in {:.1} ms/frame; {} file(s) at {}",
+            times.frames,
+            args.size,
+            per(times.draw),
+            per(times.write),
+            written.len(),
+            args.output.display(),
+        );
+    }
+    Ok(())
+}
+
+fn plot(args: PlotArgs) -> Result<()> {
+    use fountain::plot::{PlotOptions, plot_to_png, read_csv, read_mcap};
+    let (series, input) = match (&args.mcap, &args.diagnostics) {
+        (Some(path), _) => (read_mcap(path)?, path),
+        (None, Some(path)) => (read_csv(path, args.rest_density)?, path),
+        (None, None) => anyhow::bail!("give --diagnostics FILE.csv (or --mcap FILE.mcap)"),
+    };
+    let title = args.title.clone().unwrap_or_else(|| {
+        input
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "density".into())
+    });
+    let opts = PlotOptions {
+        size: args.size,
+        title,
+    };
+    plot_to_png(&series, &opts, &args.output)?;
     Ok(())
 }

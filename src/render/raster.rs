@@ -1,0 +1,435 @@
+//! The rasteriser: particles as shaded sphere impostors in a z-buffer, the basin as lines.
+
+use glam::Vec3;
+use image::RgbImage;
+use rayon::prelude::*;
+
+use super::camera::{Aabb, Camera, NEAR, View};
+use super::colour::{ColorBy, colour_map, unpack_rgb};
+use crate::frame::Particle;
+use crate::sim::params::InvalidParam;
+
+/// The background, a neutral dark grey.
+pub const BACKGROUND: [u8; 3] = [30, 32, 36];
+
+/// The colour of the basin's edges.
+pub const BASIN_LINE: [u8; 3] = [168, 172, 178];
+
+/// Default particle radius, m: 0.75 × the seed scenes' spacing of 0.1. A radius of at
+/// least spacing/√2 is what closes the gaps of a square lattice of discs, so a block of
+/// water renders solid rather than as a net of dots.
+pub const DEFAULT_PARTICLE_RADIUS: f32 = 0.075;
+
+/// Largest image side, pixels.
+pub const MAX_SIDE: u32 = 8192;
+
+/// Rows per band: the unit of parallel work.
+const BAND: usize = 16;
+
+/// An image size, pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Size {
+    /// Width, 1..=[`MAX_SIDE`] (default: `1280`).
+    pub width: u32,
+    /// Height, 1..=[`MAX_SIDE`] (default: `720`).
+    pub height: u32,
+}
+
+impl Default for Size {
+    fn default() -> Self {
+        Self {
+            width: 1280,
+            height: 720,
+        }
+    }
+}
+
+/// A size that is not `WIDTHxHEIGHT` with both sides in 1..=[`MAX_SIDE`].
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("invalid size `{0}`: expected WIDTHxHEIGHT in pixels, e.g. 1280x720, each side 1 to 8192")]
+pub struct InvalidSize(pub String);
+
+impl std::str::FromStr for Size {
+    type Err = InvalidSize;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || InvalidSize(s.into());
+        let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+        let side = |t: &str| match t.parse::<u32>() {
+            Ok(v) if (1..=MAX_SIDE).contains(&v) && !t.starts_with('+') => Ok(v),
+            _ => Err(bad()),
+        };
+        Ok(Size {
+            width: side(w)?,
+            height: side(h)?,
+        })
+    }
+}
+
+impl std::fmt::Display for Size {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{}", self.width, self.height)
+    }
+}
+
+/// Everything a picture depends on besides the particles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Image size.
+    pub size: Size,
+    /// Where the camera looks from.
+    pub camera: Camera,
+    /// The basin: the camera orbits its centre and its edges are drawn.
+    pub basin: Aabb,
+    /// Draw the basin's twelve edges (default: `true`). They are depth-tested against the
+    /// particles, so water in front of an edge hides it and an edge in front of the water
+    /// shows.
+    pub draw_basin: bool,
+    /// What the colour shows (default: the rainbow by id).
+    pub color_by: ColorBy,
+    /// The values mapped to the two ends of the colour map. `None` (the default): the
+    /// smallest and largest value in each frame, so an animation may shift its colours;
+    /// give a range to keep them steady.
+    pub color_range: Option<(f32, f32)>,
+    /// Particle radius, m (default: [`DEFAULT_PARTICLE_RADIUS`]), greater than 0.
+    pub particle_radius: f32,
+}
+
+impl RenderOptions {
+    /// Default options for a basin.
+    pub fn new(basin: Aabb) -> Self {
+        Self {
+            size: Size::default(),
+            camera: Camera::default(),
+            basin,
+            draw_basin: true,
+            color_by: ColorBy::Id,
+            color_range: None,
+            particle_radius: DEFAULT_PARTICLE_RADIUS,
+        }
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        self.camera.validate()?;
+        let bad = |key: &str, value: String, allowed: &str| InvalidParam {
+            key: key.into(),
+            value,
+            allowed: allowed.into(),
+        };
+        let Size { width, height } = self.size;
+        if !(1..=MAX_SIDE).contains(&width) || !(1..=MAX_SIDE).contains(&height) {
+            return Err(bad("size", self.size.to_string(), "each side 1 to 8192"));
+        }
+        if !(self.particle_radius > 0.0 && self.particle_radius.is_finite()) {
+            return Err(bad(
+                "radius",
+                self.particle_radius.to_string(),
+                "a finite number of metres greater than 0",
+            ));
+        }
+        if let Some((lo, hi)) = self.color_range
+            && !(lo.is_finite() && hi.is_finite() && lo < hi)
+        {
+            return Err(bad(
+                "color-range",
+                format!("{lo},{hi}"),
+                "two finite numbers, the first smaller",
+            ));
+        }
+        let (min, max) = (self.basin.min, self.basin.max);
+        if !(0..3).all(|k| min[k].is_finite() && max[k].is_finite() && min[k] < max[k]) {
+            return Err(bad(
+                "basin",
+                format!("{min:?}..{max:?}"),
+                "finite corners, min < max on every axis",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A particle projected onto the image.
+#[derive(Clone, Copy, Debug, Default)]
+struct Splat {
+    x: f32,
+    y: f32,
+    /// Radius on the image, pixels; 0 when the particle is not drawn.
+    r: f32,
+    /// Depth of the sphere's centre, m.
+    z: f32,
+    colour: [f32; 3],
+}
+
+/// Renders frames of particles. Keeps its scratch buffers from one frame to the next.
+///
+/// The output is a pure function of the options and the particles: the image is cut into
+/// bands of rows, each band draws every particle that touches it in id order with a strict
+/// depth test (so of two equally near particles the lower id wins), and no band reads
+/// another's pixels. The thread count never changes a pixel.
+pub struct Renderer {
+    options: RenderOptions,
+    view: View,
+    splats: Vec<Splat>,
+    bins: Vec<Vec<u32>>,
+    depth: Vec<f32>,
+}
+
+impl Renderer {
+    /// A renderer for these options, once they are checked.
+    pub fn new(options: RenderOptions) -> Result<Self, InvalidParam> {
+        options.validate()?;
+        let Size { width, height } = options.size;
+        let view = options.camera.view(&options.basin, width, height);
+        Ok(Self {
+            view,
+            splats: Vec::new(),
+            bins: vec![Vec::new(); (height as usize).div_ceil(BAND)],
+            depth: vec![f32::INFINITY; width as usize * height as usize],
+            options,
+        })
+    }
+
+    /// The options it was made with.
+    pub fn options(&self) -> &RenderOptions {
+        &self.options
+    }
+
+    /// The camera placed in the scene.
+    pub fn view(&self) -> &View {
+        &self.view
+    }
+
+    /// Draws one frame of particles.
+    pub fn render(&mut self, particles: &[Particle]) -> RgbImage {
+        let Size { width, height } = self.options.size;
+        let mut img = RgbImage::new(width, height);
+        self.render_into(particles, &mut img);
+        img
+    }
+
+    /// Draws one frame of particles into `img`, which must be of the options' size.
+    ///
+    /// # Panics
+    /// If `img` is of another size.
+    pub fn render_into(&mut self, particles: &[Particle], img: &mut RgbImage) {
+        let Size { width, height } = self.options.size;
+        assert_eq!(img.dimensions(), (width, height), "image of the wrong size");
+        self.project(particles);
+        self.bin();
+        let (w, h) = (width as usize, height as usize);
+        let light = Vec3::new(-0.45, 0.6, 0.66).normalize();
+        let half = (light + Vec3::Z).normalize();
+        let (splats, bins) = (&self.splats, &self.bins);
+        let world_r = self.options.particle_radius;
+        img.as_mut()
+            .par_chunks_mut(BAND * w * 3)
+            .zip(self.depth.par_chunks_mut(BAND * w))
+            .enumerate()
+            .for_each(|(band, (pixels, depth))| {
+                for (px, d) in pixels.chunks_exact_mut(3).zip(depth.iter_mut()) {
+                    px.copy_from_slice(&BACKGROUND);
+                    *d = f32::INFINITY;
+                }
+                let y0 = band * BAND;
+                let rows = depth.len() / w;
+                for &i in &bins[band] {
+                    let s = &splats[i as usize];
+                    let top = ((s.y - s.r).floor().max(y0 as f32) as usize).max(y0);
+                    let bottom = ((s.y + s.r).ceil() as usize).min(y0 + rows);
+                    let left = (s.x - s.r).floor().max(0.0) as usize;
+                    let right = ((s.x + s.r).ceil() as usize).min(w);
+                    let inv_r = 1.0 / s.r;
+                    for y in top..bottom {
+                        let dy = (y as f32 + 0.5 - s.y) * inv_r;
+                        for x in left..right {
+                            let dx = (x as f32 + 0.5 - s.x) * inv_r;
+                            let d2 = dx * dx + dy * dy;
+                            if d2 > 1.0 {
+                                continue;
+                            }
+                            let nz = (1.0 - d2).sqrt();
+                            let z = s.z - world_r * nz;
+                            let k = (y - y0) * w + x;
+                            if z >= depth[k] {
+                                continue;
+                            }
+                            depth[k] = z;
+                            let n = Vec3::new(dx, -dy, nz);
+                            let diffuse = n.dot(light).max(0.0);
+                            let spec = n.dot(half).max(0.0).powi(24) * 90.0;
+                            let shade = 0.3 + 0.7 * diffuse;
+                            for c in 0..3 {
+                                pixels[3 * k + c] =
+                                    (s.colour[c] * shade + spec).round().clamp(0.0, 255.0) as u8;
+                            }
+                        }
+                    }
+                }
+            });
+        if self.options.draw_basin {
+            self.draw_basin(img);
+        }
+        debug_assert_eq!(self.depth.len(), w * h);
+    }
+
+    fn project(&mut self, particles: &[Particle]) {
+        let mode = self.options.color_by;
+        let range = self.options.color_range.unwrap_or_else(|| {
+            // min and max are exact whatever the order, so this is deterministic too.
+            particles
+                .par_iter()
+                .filter_map(|p| mode.value(p).filter(|v| v.is_finite()))
+                .fold(
+                    || (f32::INFINITY, f32::NEG_INFINITY),
+                    |(lo, hi), v| (lo.min(v), hi.max(v)),
+                )
+                .reduce(
+                    || (f32::INFINITY, f32::NEG_INFINITY),
+                    |a, b| (a.0.min(b.0), a.1.max(b.1)),
+                )
+        });
+        let (lo, span) = if range.1 > range.0 {
+            (range.0, range.1 - range.0)
+        } else {
+            // One value (or none): the middle of the map.
+            (range.0 - 0.5, 1.0)
+        };
+        let view = self.view;
+        let r = self.options.particle_radius;
+        let Size { width, height } = self.options.size;
+        let (w, h) = (width as f32, height as f32);
+        particles
+            .par_iter()
+            .map(|p| {
+                let centre = Vec3::new(p.x, p.y, p.z);
+                let Some((x, y, z)) = view.project(centre) else {
+                    return Splat::default();
+                };
+                if z - r < NEAR || !(x.is_finite() && y.is_finite()) {
+                    return Splat::default();
+                }
+                // Every particle covers at least the pixel its centre falls in.
+                let rp = (view.focal * r / z).max(std::f32::consts::FRAC_1_SQRT_2);
+                if x + rp < 0.0 || y + rp < 0.0 || x - rp > w || y - rp > h {
+                    return Splat::default();
+                }
+                let colour = match mode.value(p) {
+                    None => unpack_rgb(p.rgb),
+                    Some(v) => colour_map((v - lo) / span),
+                };
+                Splat {
+                    x,
+                    y,
+                    r: rp,
+                    z,
+                    colour,
+                }
+            })
+            .collect_into_vec(&mut self.splats);
+    }
+
+    fn bin(&mut self) {
+        for b in &mut self.bins {
+            b.clear();
+        }
+        let h = self.options.size.height as f32;
+        for (i, s) in self.splats.iter().enumerate() {
+            if s.r == 0.0 {
+                continue;
+            }
+            let last = self.bins.len() - 1;
+            let top = ((s.y - s.r).clamp(0.0, h - 1.0) as usize / BAND).min(last);
+            let bottom = ((s.y + s.r).clamp(0.0, h - 1.0) as usize / BAND).min(last);
+            for b in &mut self.bins[top..=bottom] {
+                b.push(i as u32);
+            }
+        }
+    }
+
+    /// Draws the basin's edges, one pixel wide, depth-tested against the particles. A
+    /// particle against a wall pokes its radius through it, so an edge wins against
+    /// anything less than 1.5 radii in front of it: water at the wall does not hide it,
+    /// water across the basin does.
+    fn draw_basin(&self, img: &mut RgbImage) {
+        let (w, h) = img.dimensions();
+        let corners = self.options.basin.corners();
+        let bias = 1.5 * self.options.particle_radius;
+        for (a, b) in Aabb::edges() {
+            let Some((a, b)) = clip_near(&self.view, corners[a], corners[b]) else {
+                continue;
+            };
+            let (pa, pb) = match (self.view.project(a), self.view.project(b)) {
+                (Some(pa), Some(pb)) => (pa, pb),
+                _ => continue,
+            };
+            let length = ((pb.0 - pa.0).powi(2) + (pb.1 - pa.1).powi(2)).sqrt();
+            let n = (length * 2.0).ceil().clamp(1.0, 1e5) as u32;
+            for k in 0..=n {
+                let t = k as f32 / n as f32;
+                let Some((x, y, z)) = self.view.project(a + (b - a) * t) else {
+                    continue;
+                };
+                if x < 0.0 || y < 0.0 || x >= w as f32 || y >= h as f32 {
+                    continue;
+                }
+                let (xi, yi) = (x as u32, y as u32);
+                if z - bias < self.depth[(yi * w + xi) as usize] {
+                    img.put_pixel(xi, yi, image::Rgb(BASIN_LINE));
+                }
+            }
+        }
+    }
+}
+
+/// Cuts the part of segment `a`–`b` that lies nearer than [`NEAR`]; `None` if all of it does.
+fn clip_near(view: &View, a: Vec3, b: Vec3) -> Option<(Vec3, Vec3)> {
+    let near = 2.0 * NEAR;
+    let (za, zb) = (
+        (a - view.eye).dot(view.forward),
+        (b - view.eye).dot(view.forward),
+    );
+    match (za >= near, zb >= near) {
+        (true, true) => Some((a, b)),
+        (false, false) => None,
+        (true, false) => Some((a, a + (b - a) * ((za - near) / (za - zb)))),
+        (false, true) => Some((b + (a - b) * ((zb - near) / (zb - za)), b)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_and_bad_ones_are_refused() {
+        assert_eq!(
+            "640x480".parse::<Size>().unwrap(),
+            Size {
+                width: 640,
+                height: 480
+            }
+        );
+        for bad in [
+            "", "640", "640x", "x480", "0x10", "10x0", "9000x10", "a x b", "-1x5", "+5x5",
+        ] {
+            let e = bad.parse::<Size>().unwrap_err();
+            assert!(e.to_string().contains("WIDTHxHEIGHT"), "{bad}");
+        }
+    }
+
+    #[test]
+    fn an_empty_frame_without_the_basin_is_all_background() {
+        let mut opts = RenderOptions::new(Aabb {
+            min: [0.0; 3],
+            max: [1.0; 3],
+        });
+        opts.size = Size {
+            width: 37,
+            height: 23,
+        };
+        opts.draw_basin = false;
+        let img = Renderer::new(opts).unwrap().render(&[]);
+        assert!(img.pixels().all(|p| p.0 == BACKGROUND));
+    }
+}
