@@ -140,7 +140,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "LO,HI", value_parser = parse_range, allow_negative_numbers = true)]
     pub color_range: Option<(f32, f32)>,
     /// Particle radius, m (default: 0.75 x the scene's particle spacing).
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub radius: Option<f32>,
     /// Leave out the basin's edges.
     #[arg(long)]

@@ -196,10 +196,9 @@ fn assert_block_projects(cam: Camera, min: [f32; 3], max: [f32; 3]) -> (f32, f32
         "{cam:?}: the block should be large on screen ({inside} px)"
     );
     let n = pixels.len() as f32;
-    let centroid = pixels
+    pixels
         .iter()
-        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
-    centroid
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n))
 }
 
 /// An off-centre block: 1 m on a side, right of the basin centre by 0.8 m and behind it by
