@@ -256,7 +256,7 @@ pub fn plot_to_image(
             .label_font(font(14.0))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
+            .position(SeriesLabelPosition::UpperLeft)
             .draw()
             .map_err(draw_err)?;
 
