@@ -1,5 +1,5 @@
 //! The one font every plot uses: DejaVu Sans (Bitstream Vera licence, see
-//! `src/fonts/DejaVuSans-LICENSE.txt`), compiled in so that plots render the same on a
+//! `src/plot/fonts/LICENSE`), compiled in so that plots render the same on a
 //! fresh machine with no system fonts.
 
 use std::sync::OnceLock;
@@ -16,7 +16,7 @@ pub fn register() -> bool {
         plotters::style::register_font(
             FAMILY,
             plotters::style::FontStyle::Normal,
-            include_bytes!("fonts/DejaVuSans.ttf"),
+            include_bytes!("plot/fonts/DejaVuSans.ttf"),
         )
         .is_ok()
     })

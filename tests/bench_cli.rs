@@ -152,8 +152,11 @@ fn simulate_with_the_governor_and_a_preset_reports_iterations() {
             (1..=2).contains(&it),
             "fast runs at most 2 iterations: {line}"
         );
-        assert_eq!(cols[12], "2", "fast takes 2 substeps: {line}");
     }
+    assert!(
+        stderr.contains("(2 substeps each)"),
+        "fast takes 2 substeps: {stderr}"
+    );
 }
 
 #[test]
