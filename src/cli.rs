@@ -14,6 +14,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The node: step a scene paced to real time and publish it on ROS 2.
+    Run(RunArgs),
     /// Step a scene headless, as fast as possible, and write what it produced.
     Simulate(SimulateArgs),
     /// Measure the solver's speed.
@@ -76,4 +78,28 @@ pub struct BenchStepArgs {
     /// Override the constraint iterations.
     #[arg(long)]
     pub iterations: Option<u32>,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Stop after this many steps (default: run until SIGINT/SIGTERM).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Start paused (step with the /fountain/step service, go on with /fountain/resume).
+    #[arg(long)]
+    pub paused: bool,
+    /// Step as fast as possible instead of at real time.
+    #[arg(long)]
+    pub as_fast_as_possible: bool,
+    /// Node settings (TOML; see config/node.toml). Default: built-in defaults.
+    #[arg(long, value_name = "FILE")]
+    pub node_config: Option<PathBuf>,
+    /// Override points.rate_hz (Hz in simulated time; 0 = every step).
+    #[arg(long)]
+    pub points_rate: Option<f64>,
+    /// Override ros2.namespace.
+    #[arg(long)]
+    pub namespace: Option<String>,
 }

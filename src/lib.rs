@@ -21,5 +21,8 @@
 pub mod bench;
 pub mod config;
 pub mod frame;
+pub mod msgs;
+pub mod node;
 pub mod offline;
 pub mod sim;
+pub mod transport;

@@ -8,13 +8,14 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cli::{BenchCommand, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
+use cli::{BenchCommand, BenchStepArgs, Cli, Command, RunArgs, SimulateArgs, WorldArgs};
 use fountain::offline::{DiagnosticsCsv, write_positions};
 use fountain::sim::{MonotonicClock, World};
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Run(args) => run(args),
         Command::Simulate(args) => simulate(args),
         Command::Bench(BenchCommand::Step(args)) => bench_step(args),
     }
@@ -34,6 +35,90 @@ fn load_world(args: &WorldArgs) -> Result<World> {
         scene.seed = seed;
     }
     Ok(World::new(scene)?.with_clock(Arc::new(MonotonicClock::default())))
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use fountain::config::{NodeConfig, load_node_config};
+    use fountain::node::{Node, NodeOptions, SystemClock};
+    use fountain::transport::ros2::Ros2Sink;
+
+    env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("warn,rustdds=error,fountain=info"),
+    )
+    .init();
+    let mut config = match &args.node_config {
+        Some(path) => load_node_config(path)?,
+        None => NodeConfig::default(),
+    };
+    if args.as_fast_as_possible {
+        config.pacing.real_time = false;
+    }
+    if let Some(hz) = args.points_rate {
+        config.points.rate_hz = hz;
+    }
+    if let Some(ns) = &args.namespace {
+        config.ros2.namespace = ns.clone();
+    }
+    config
+        .validate(std::path::Path::new("(command line)"))
+        .context("invalid node settings")?;
+    // The global pool: the node's sinks need not be Send, so the loop runs on this thread.
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = args.world.threads {
+        pool = pool.num_threads(t as usize);
+    }
+    pool.build_global()
+        .context("cannot start the worker threads")?;
+    let world = load_world(&args.world)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("cannot install the SIGINT/SIGTERM handler")?;
+    }
+    let options = NodeOptions {
+        pacing: config.pacing.clone(),
+        max_steps: args.steps,
+        start_paused: args.paused,
+        points_rate_hz: config.points.rate_hz,
+        ..Default::default()
+    };
+    let sink = if config.ros2.enabled {
+        Some(Ros2Sink::create(&config, &world).context("cannot start the ROS 2 node")?)
+    } else {
+        None
+    };
+    let mut node = Node::new(world, SystemClock::default(), options);
+    if let Some(sink) = sink {
+        node.add_sink(Box::new(sink));
+    }
+    log::info!(
+        "running {} ({} particles){}",
+        node.world().params().name,
+        node.world().len(),
+        if config.pacing.real_time {
+            ", real time"
+        } else {
+            ", as fast as possible"
+        }
+    );
+    let errors = node.run(&stop);
+    for e in &errors {
+        log::error!("{e}");
+    }
+    let s = node.status();
+    log::info!(
+        "stopped after {} steps (real-time factor {:.2}, {} inputs rejected)",
+        s.steps_taken,
+        s.real_time_factor,
+        s.rejected_inputs
+    );
+    if let Some(e) = errors.into_iter().next() {
+        return Err(e.into());
+    }
+    Ok(())
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {

@@ -3,6 +3,9 @@
 //! Every error names the file; a parse error gives the line and the key, a value out of
 //! range gives the key and the allowed range.
 
+pub mod node;
+
+pub use node::{NodeConfig, NodeConfigError, load_node_config, parse_node_config};
 use std::path::{Path, PathBuf};
 
 use crate::sim::{InvalidParam, SceneParams};

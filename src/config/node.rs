@@ -1,0 +1,233 @@
+//! Node settings (`fountain run`): strict TOML, every key documented in
+//! `config/node.toml`, every value validated. Command-line flags override the file.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Default node name.
+pub const DEFAULT_NODE_NAME: &str = "fountain";
+/// Default points publish rate, Hz.
+pub const DEFAULT_POINTS_RATE_HZ: f64 = 30.0;
+/// Real-time factor under which the node warns that it cannot keep up.
+pub const DEFAULT_WARN_BELOW_RTF: f32 = 0.9;
+
+/// Everything `fountain run` reads from its node file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeConfig {
+    /// Pacing of the loop.
+    pub pacing: PacingConfig,
+    /// The `/fountain/points` cloud.
+    pub points: PointsConfig,
+    /// The ROS 2 adapter.
+    pub ros2: Ros2Config,
+}
+
+/// How the loop keeps time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PacingConfig {
+    /// Pace simulated time to the wall clock (default: `true`); `false` steps as fast as
+    /// possible (`--as-fast-as-possible`).
+    pub real_time: bool,
+    /// Warn when the real-time factor falls below this (default: `0.9`), `0..=1`.
+    pub warn_below_rtf: f32,
+    /// At most one "cannot keep up" warning per this many wall seconds (default: `5`).
+    pub warn_period: f64,
+}
+
+impl Default for PacingConfig {
+    fn default() -> Self {
+        Self {
+            real_time: true,
+            warn_below_rtf: DEFAULT_WARN_BELOW_RTF,
+            warn_period: 5.0,
+        }
+    }
+}
+
+/// The point cloud's rate and size.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PointsConfig {
+    /// Publish rate in simulated Hz (default: `30`); `0` = every step.
+    pub rate_hz: f64,
+    /// Publish every `decimation`-th particle (default: `1`, all of them), `1..=1000`.
+    pub decimation: u32,
+}
+
+impl Default for PointsConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: DEFAULT_POINTS_RATE_HZ,
+            decimation: 1,
+        }
+    }
+}
+
+/// Which networks the DDS participant may use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DiscoveryRange {
+    /// 127.0.0.1 only (the default).
+    #[default]
+    Localhost,
+    /// Every interface (multicast discovery on the local subnet).
+    Subnet,
+}
+
+/// The ROS 2 adapter's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2Config {
+    /// Start the ROS 2 adapter (default: `true`).
+    pub enabled: bool,
+    /// Node name (default: `"fountain"`); topics are `/<namespace>/<name>/points`, ...
+    pub name: String,
+    /// Node namespace (default: `"/"`).
+    pub namespace: String,
+    /// `frame_id` of every header (default: `"map"`).
+    pub frame_id: String,
+    /// DDS domain (default: none = `ROS_DOMAIN_ID`, else 0), `0..=232`.
+    pub domain_id: Option<u16>,
+    /// Networks the participant uses (default: `localhost`). `ROS_AUTOMATIC_DISCOVERY_RANGE`
+    /// may narrow it to `LOCALHOST`, never widen it.
+    pub discovery_range: DiscoveryRange,
+    /// `/diagnostics` rate, simulated Hz (default: `1`), `> 0`.
+    pub diagnostics_rate_hz: f64,
+    /// `/fountain/markers` rate, simulated Hz (default: `1`), `> 0`.
+    pub markers_rate_hz: f64,
+    /// Keep-last depth of every publisher (default: `2`), `1..=100`. Small, so a slow
+    /// reader costs memory for two samples at most.
+    pub depth: usize,
+}
+
+impl Default for Ros2Config {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            name: DEFAULT_NODE_NAME.into(),
+            namespace: "/".into(),
+            frame_id: "map".into(),
+            domain_id: None,
+            discovery_range: DiscoveryRange::Localhost,
+            diagnostics_rate_hz: 1.0,
+            markers_rate_hz: 1.0,
+            depth: 2,
+        }
+    }
+}
+
+/// Why a node file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeConfigError {
+    /// The file could not be read.
+    #[error("cannot read node file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, or an unknown or mistyped key.
+    #[error("node file {path} is malformed: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's description.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("node file {path}: {key} = {value} is outside {allowed}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Dotted key.
+        key: &'static str,
+        /// The value given.
+        value: String,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+}
+
+impl NodeConfig {
+    /// Checks every value; `path` is for the message.
+    pub fn validate(&self, path: &Path) -> Result<(), NodeConfigError> {
+        let bad = |key, value: String, allowed| {
+            Err(NodeConfigError::Invalid {
+                path: path.into(),
+                key,
+                value,
+                allowed,
+            })
+        };
+        let p = &self.pacing;
+        if !(0.0..=1.0).contains(&p.warn_below_rtf) {
+            return bad(
+                "pacing.warn_below_rtf",
+                p.warn_below_rtf.to_string(),
+                "0..=1",
+            );
+        }
+        if !(p.warn_period.is_finite() && p.warn_period > 0.0) {
+            return bad("pacing.warn_period", p.warn_period.to_string(), "> 0 s");
+        }
+        let pts = &self.points;
+        if !(pts.rate_hz.is_finite() && (0.0..=1000.0).contains(&pts.rate_hz)) {
+            return bad("points.rate_hz", pts.rate_hz.to_string(), "0..=1000 Hz");
+        }
+        if !(1..=1000).contains(&pts.decimation) {
+            return bad("points.decimation", pts.decimation.to_string(), "1..=1000");
+        }
+        let r = &self.ros2;
+        if let Some(d) = r.domain_id
+            && d > 232
+        {
+            return bad("ros2.domain_id", d.to_string(), "0..=232");
+        }
+        for (key, v) in [
+            ("ros2.diagnostics_rate_hz", r.diagnostics_rate_hz),
+            ("ros2.markers_rate_hz", r.markers_rate_hz),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
+                return bad(key, v.to_string(), "0 < rate <= 1000 Hz");
+            }
+        }
+        if !(1..=100).contains(&r.depth) {
+            return bad("ros2.depth", r.depth.to_string(), "1..=100");
+        }
+        if ros2_client::NodeName::new(&r.namespace, &r.name).is_err() {
+            return bad(
+                "ros2.name/namespace",
+                format!("{:?} in {:?}", r.name, r.namespace),
+                "a valid ROS 2 node name and absolute namespace",
+            );
+        }
+        if r.frame_id.is_empty() {
+            return bad("ros2.frame_id", "\"\"".into(), "a non-empty frame name");
+        }
+        Ok(())
+    }
+}
+
+/// Parses and validates node settings from TOML text; `path` is for messages.
+pub fn parse_node_config(text: &str, path: &Path) -> Result<NodeConfig, NodeConfigError> {
+    let c: NodeConfig = toml::from_str(text).map_err(|e| NodeConfigError::Parse {
+        path: path.into(),
+        message: e.to_string().trim_end().into(),
+    })?;
+    c.validate(path)?;
+    Ok(c)
+}
+
+/// Reads, parses and validates a node file.
+pub fn load_node_config(path: impl AsRef<Path>) -> Result<NodeConfig, NodeConfigError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| NodeConfigError::Read {
+        path: path.into(),
+        source,
+    })?;
+    parse_node_config(&text, path)
+}

@@ -1,0 +1,490 @@
+//! The long-running loop behind `fountain run`, transport-agnostic: it owns the
+//! [`World`], keeps time with an injected [`NodeClock`], applies validated [`Input`]s from
+//! an [`Inbox`], and fans each step's [`Frame`] out to every [`Sink`].
+//!
+//! Real-time pacing: step `k` (counted from the last pacing origin) is due at wall time
+//! `origin + k·dt`. When a step finishes late by more than one step, the node does not
+//! burst to catch up: it re-anchors the origin (simulated time falls behind the wall
+//! clock), reports the real-time factor in every frame's status and warns.
+
+pub mod inputs;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+pub use inputs::{Input, Rejection};
+
+use crate::config::node::PacingConfig;
+use crate::frame::Frame;
+use crate::sim::{Pump, World};
+
+/// Wall time for the loop: pacing, step timing and idle waits. Tests inject a mock.
+pub trait NodeClock {
+    /// Time since a fixed origin.
+    fn now(&self) -> Duration;
+    /// Waits `d` (a mock advances its time instead).
+    fn sleep(&self, d: Duration);
+}
+
+/// The process's monotonic clock.
+#[derive(Clone, Copy, Debug)]
+pub struct SystemClock(std::time::Instant);
+
+impl Default for SystemClock {
+    fn default() -> Self {
+        Self(std::time::Instant::now())
+    }
+}
+
+impl NodeClock for SystemClock {
+    fn now(&self) -> Duration {
+        self.0.elapsed()
+    }
+    fn sleep(&self, d: Duration) {
+        std::thread::sleep(d);
+    }
+}
+
+/// A clock that moves only when told to (or when the node sleeps on it).
+#[derive(Clone, Debug, Default)]
+pub struct MockClock(Arc<std::sync::Mutex<Duration>>);
+
+impl MockClock {
+    /// Moves time forward by `d` (e.g. from a test sink, to make a step "cost" time).
+    pub fn advance(&self, d: Duration) {
+        *self.0.lock().expect("mock clock") += d;
+    }
+}
+
+impl NodeClock for MockClock {
+    fn now(&self) -> Duration {
+        *self.0.lock().expect("mock clock")
+    }
+    fn sleep(&self, d: Duration) {
+        self.advance(d);
+    }
+}
+
+/// Who is driving the pump.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PumpMode {
+    /// Notes set the speed (PumpCommand `MODE_MUSIC`, the default).
+    Music,
+    /// A held manual setting (PumpCommand `MODE_MANUAL`).
+    Manual,
+}
+
+/// What sinks can know about the node besides the frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Status {
+    /// Whether stepping is paused.
+    pub paused: bool,
+    /// Steps taken since start or reset.
+    pub steps_taken: u64,
+    /// Simulated seconds per wall second, smoothed over about a second (1 when not paced
+    /// and not measured yet).
+    pub real_time_factor: f32,
+    /// Inputs refused since start.
+    pub rejected_inputs: u32,
+    /// The pump's driver.
+    pub pump_mode: PumpMode,
+    /// Points publish rate, simulated Hz (0 = every step).
+    pub points_rate_hz: f64,
+    /// Times the node warned it could not keep up.
+    pub behind_warnings: u32,
+    /// Whether the loop is paced to real time.
+    pub real_time: bool,
+}
+
+/// Where sinks and adapters put what they received: validated inputs, and rejections
+/// (counted and logged here, in one place).
+#[derive(Debug, Default)]
+pub struct Inbox {
+    inputs: Vec<Input>,
+    rejected: Vec<Rejection>,
+}
+
+impl Inbox {
+    /// Queues a validated input.
+    pub fn push(&mut self, input: Input) {
+        self.inputs.push(input);
+    }
+    /// Records a refused input.
+    pub fn reject(&mut self, r: Rejection) {
+        self.rejected.push(r);
+    }
+    /// Queues the outcome of a `validate_*` call.
+    pub fn offer(&mut self, r: Result<Input, Rejection>) {
+        match r {
+            Ok(i) => self.push(i),
+            Err(e) => self.reject(e),
+        }
+    }
+}
+
+/// A sink failed; the node logs it and goes on.
+#[derive(Debug, thiserror::Error)]
+#[error("sink {sink}: {message}")]
+pub struct SinkError {
+    /// The sink's name.
+    pub sink: &'static str,
+    /// What went wrong.
+    pub message: String,
+}
+
+/// Something that takes the node's frames and may feed it inputs (a transport adapter
+/// or a recorder).
+pub trait Sink {
+    /// Short name, for logs.
+    fn name(&self) -> &'static str;
+    /// Called after every step with the frame of that step. Must not block on a slow
+    /// reader.
+    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError>;
+    /// Moves whatever inputs arrived into `inbox` (non-blocking). `status` is the state
+    /// before these inputs apply.
+    fn poll(&mut self, _inbox: &mut Inbox, _status: &Status) {}
+    /// Flushes and closes; called once when the node stops.
+    fn finish(&mut self) -> Result<(), SinkError> {
+        Ok(())
+    }
+}
+
+/// How the loop runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodeOptions {
+    /// Pacing and its warnings.
+    pub pacing: PacingConfig,
+    /// Stop after this many steps (default: never).
+    pub max_steps: Option<u64>,
+    /// Start paused.
+    pub start_paused: bool,
+    /// Points publish rate, simulated Hz (0 = every step).
+    pub points_rate_hz: f64,
+    /// Longest idle wait while paused (so inputs are seen quickly).
+    pub idle_poll: Duration,
+}
+
+impl Default for NodeOptions {
+    fn default() -> Self {
+        Self {
+            pacing: PacingConfig::default(),
+            max_steps: None,
+            start_paused: false,
+            points_rate_hz: crate::config::node::DEFAULT_POINTS_RATE_HZ,
+            idle_poll: Duration::from_millis(5),
+        }
+    }
+}
+
+/// The node: world, clock, inbox and sinks.
+pub struct Node<C: NodeClock> {
+    world: World,
+    clock: C,
+    options: NodeOptions,
+    sinks: Vec<Box<dyn Sink>>,
+    frame: Frame,
+    status: Status,
+    /// A single step requested while paused.
+    step_once: bool,
+    /// Wall time and step count the pacing counts from.
+    origin: (Duration, u64),
+    /// Wall time of the end of the last step, for the real-time factor.
+    last_step_end: Option<Duration>,
+    last_warning: Option<Duration>,
+    /// When a note with a duration ends, simulated s.
+    note_ends: Option<f64>,
+    scene_pump: Pump,
+}
+
+impl<C: NodeClock> Node<C> {
+    /// A node over `world`.
+    pub fn new(world: World, clock: C, options: NodeOptions) -> Self {
+        let scene_pump = Pump {
+            speed: world.params().fountain.speed,
+            jitter: world.params().fountain.jitter,
+        };
+        let status = Status {
+            paused: options.start_paused,
+            steps_taken: world.steps_taken(),
+            real_time_factor: 1.0,
+            rejected_inputs: 0,
+            pump_mode: PumpMode::Music,
+            points_rate_hz: options.points_rate_hz,
+            behind_warnings: 0,
+            real_time: options.pacing.real_time,
+        };
+        let mut frame = Frame::default();
+        frame.capture(&world);
+        Self {
+            world,
+            clock,
+            options,
+            sinks: Vec::new(),
+            frame,
+            status,
+            step_once: false,
+            origin: (Duration::ZERO, 0),
+            last_step_end: None,
+            last_warning: None,
+            note_ends: None,
+            scene_pump,
+        }
+    }
+
+    /// Adds a sink.
+    pub fn add_sink(&mut self, sink: Box<dyn Sink>) {
+        self.sinks.push(sink);
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The node's status.
+    pub fn status(&self) -> &Status {
+        &self.status
+    }
+
+    /// The last frame.
+    pub fn frame(&self) -> &Frame {
+        &self.frame
+    }
+
+    /// Applies one input directly (as if it came through a sink). Returns what happened
+    /// in words.
+    pub fn apply(&mut self, input: Input) -> String {
+        match input {
+            Input::Manual { speed, jitter } => {
+                // Validated already; set_pump re-checks, so the state cannot see a bad value.
+                match self.world.set_pump(Pump { speed, jitter }) {
+                    Ok(()) => {
+                        self.status.pump_mode = PumpMode::Manual;
+                        self.note_ends = None;
+                        format!("pump held at {speed} m/s (+{jitter})")
+                    }
+                    Err(e) => self.count_rejection(Rejection::new("pump", e)),
+                }
+            }
+            Input::Music => {
+                self.status.pump_mode = PumpMode::Music;
+                "pump follows the notes".into()
+            }
+            Input::Note {
+                pitch,
+                loudness,
+                duration,
+            } => {
+                if self.status.pump_mode == PumpMode::Manual {
+                    return "note ignored: pump is in manual mode".into();
+                }
+                let speed = match pitch {
+                    Some(p) => inputs::pitch_to_speed(p, loudness, self.scene_pump.speed),
+                    None => 0.0,
+                };
+                let pump = Pump {
+                    speed,
+                    jitter: self.scene_pump.jitter,
+                };
+                match self.world.set_pump(pump) {
+                    Ok(()) => {
+                        self.note_ends =
+                            (duration > 0.0).then(|| self.world.time() + duration as f64);
+                        format!("note {pitch:?}: pump {speed} m/s")
+                    }
+                    Err(e) => self.count_rejection(Rejection::new("note", e)),
+                }
+            }
+            Input::Pause => {
+                self.status.paused = true;
+                format!("paused at step {}", self.status.steps_taken)
+            }
+            Input::Resume => {
+                self.status.paused = false;
+                self.repace();
+                format!("resumed at step {}", self.status.steps_taken)
+            }
+            Input::Step => {
+                if self.status.paused {
+                    self.step_once = true;
+                    format!("stepping once from step {}", self.status.steps_taken)
+                } else {
+                    "not paused: step ignored".into()
+                }
+            }
+            Input::Reset => {
+                self.world.reset();
+                self.status.steps_taken = 0;
+                self.note_ends = None;
+                self.status.pump_mode = PumpMode::Music;
+                self.frame.capture(&self.world);
+                self.repace();
+                "reset to the initial state".into()
+            }
+            Input::SetIterations(n) => match self.world.set_iterations(n) {
+                Ok(()) => format!("solver iterations = {n}"),
+                Err(e) => self.count_rejection(Rejection::new("iterations", e)),
+            },
+            Input::SetPublishRate(hz) => {
+                self.status.points_rate_hz = hz;
+                format!("points rate = {hz} Hz")
+            }
+        }
+    }
+
+    fn count_rejection(&mut self, r: Rejection) -> String {
+        self.status.rejected_inputs = self.status.rejected_inputs.saturating_add(1);
+        log::warn!(
+            "rejected input from {r} ({} so far)",
+            self.status.rejected_inputs
+        );
+        format!("rejected: {r}")
+    }
+
+    fn repace(&mut self) {
+        self.origin = (self.clock.now(), self.status.steps_taken);
+        self.last_step_end = None;
+    }
+
+    /// Polls every sink for inputs and applies them.
+    pub fn poll_inputs(&mut self) {
+        let mut inbox = Inbox::default();
+        for s in &mut self.sinks {
+            s.poll(&mut inbox, &self.status);
+        }
+        for r in inbox.rejected {
+            self.count_rejection(r);
+        }
+        for i in inbox.inputs {
+            let what = self.apply(i);
+            log::info!("{what}");
+        }
+    }
+
+    /// Publishes the current frame to every sink (a failing sink is logged, not fatal).
+    fn fan_out(&mut self) {
+        for s in &mut self.sinks {
+            if let Err(e) = s.publish(&self.frame, &self.status, &self.world) {
+                log::warn!("{e}");
+            }
+        }
+    }
+
+    /// Whether the loop should take a step now (not paused, or a single step pending).
+    fn wants_step(&self) -> bool {
+        !self.status.paused || self.step_once
+    }
+
+    /// Wall time the next step is due (real-time pacing), if paced.
+    pub fn next_due(&self) -> Option<Duration> {
+        if !self.options.pacing.real_time || self.status.paused {
+            return None;
+        }
+        let dt = self.world.params().time.dt as f64;
+        let k = self.status.steps_taken - self.origin.1;
+        Some(self.origin.0 + Duration::from_secs_f64(k as f64 * dt))
+    }
+
+    /// Takes one step now, publishes it, and updates timing and the real-time factor.
+    pub fn step(&mut self) {
+        self.step_once = false;
+        if let Some(end) = self.note_ends
+            && self.world.time() >= end
+        {
+            self.note_ends = None;
+            if self.status.pump_mode == PumpMode::Music {
+                let _ = self.world.set_pump(self.scene_pump);
+            }
+        }
+        let start = self.clock.now();
+        self.world.step();
+        self.status.steps_taken = self.world.steps_taken();
+        self.frame.capture(&self.world);
+        // The step's own time, as the node's clock saw it (the world's profiling clock
+        // may be off).
+        self.frame.diagnostics.step_time = self.clock.now().saturating_sub(start);
+        self.fan_out();
+        let end = self.clock.now();
+        self.update_rtf(end);
+    }
+
+    fn update_rtf(&mut self, end: Duration) {
+        let dt = self.world.params().time.dt as f64;
+        if let Some(prev) = self.last_step_end {
+            let wall = end.saturating_sub(prev).as_secs_f64().max(1e-9);
+            let inst = (dt / wall) as f32;
+            // Exponential smoothing over about one second of steps.
+            let alpha = (wall as f32).clamp(0.02, 1.0);
+            self.status.real_time_factor += alpha * (inst - self.status.real_time_factor);
+        }
+        self.last_step_end = Some(end);
+        if !self.options.pacing.real_time {
+            return;
+        }
+        // More than one step late: fall behind openly rather than burst to catch up.
+        if let Some(due) = self.next_due()
+            && end > due + Duration::from_secs_f64(dt)
+        {
+            self.origin = (end, self.status.steps_taken);
+            let period = Duration::from_secs_f64(self.options.pacing.warn_period);
+            let quiet = self.last_warning.is_some_and(|w| end < w + period);
+            if self.status.real_time_factor < self.options.pacing.warn_below_rtf && !quiet {
+                self.status.behind_warnings += 1;
+                self.last_warning = Some(end);
+                log::warn!(
+                    "cannot keep up with real time: real-time factor {:.2} at step {} ({} particles, step took {:.1} ms)",
+                    self.status.real_time_factor,
+                    self.status.steps_taken,
+                    self.world.len(),
+                    self.frame.diagnostics.step_time.as_secs_f64() * 1e3,
+                );
+            }
+        }
+    }
+
+    /// One turn of the loop: inputs, then a step if one is due (or a short idle wait).
+    /// Returns `false` when `max_steps` is reached.
+    pub fn turn(&mut self) -> bool {
+        self.poll_inputs();
+        if self
+            .options
+            .max_steps
+            .is_some_and(|m| self.status.steps_taken >= m)
+        {
+            return false;
+        }
+        if !self.wants_step() {
+            self.clock.sleep(self.options.idle_poll);
+            return true;
+        }
+        if let Some(due) = self.next_due() {
+            let now = self.clock.now();
+            if now < due {
+                // Wait in short slices so inputs stay responsive.
+                self.clock.sleep((due - now).min(self.options.idle_poll));
+                return true;
+            }
+        }
+        self.step();
+        true
+    }
+
+    /// Runs until `max_steps` or until `stop` is set, then finishes every sink.
+    pub fn run(&mut self, stop: &AtomicBool) -> Vec<SinkError> {
+        self.repace();
+        while !stop.load(Ordering::Relaxed) && self.turn() {}
+        self.finish()
+    }
+
+    /// Finishes every sink, returning the errors.
+    pub fn finish(&mut self) -> Vec<SinkError> {
+        self.sinks
+            .iter_mut()
+            .filter_map(|s| s.finish().err())
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;

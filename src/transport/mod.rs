@@ -1,0 +1,4 @@
+//! Thin adapters between the node's [`Frame`](crate::frame::Frame)s and inputs and the
+//! outside world.
+
+pub mod ros2;

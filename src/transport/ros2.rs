@@ -1,0 +1,703 @@
+//! The ROS 2 adapter (ros2-client over RustDDS): publishes every frame as the topics in
+//! DESIGN.md and feeds `/fountain/pump`, `/fountain/note`, the Trigger services and the
+//! parameters into the node's inbox.
+//!
+//! QoS: every publisher is Reliable, keep-last (depth `ros2.depth`, default 2), Volatile
+//! (markers: TransientLocal, so a late rviz2 gets the box), and never waits when a
+//! reader's window is full (`WhenFull::Fail`: the sample is dropped for that reader and
+//! counted). Reliable, because rviz2's and rclpy's default subscriptions are Reliable and
+//! a BestEffort writer would not match them; Reliable writers still serve BestEffort
+//! readers. Keep-last and no waiting, so a slow or dead subscriber costs at most `depth`
+//! samples of memory and never blocks the simulation.
+
+use std::net::{IpAddr, Ipv4Addr};
+use std::sync::Mutex;
+use std::sync::mpsc;
+
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::{
+    Context, MessageTypeName, Name, Node as RosNode, NodeName, NodeOptions as RosNodeOptions,
+    ParameterValue, Publisher, QosProfile, Server, ServiceMapping, ServiceTypeName, Subscription,
+    qos::{Durability, History, Reliability, WhenFull},
+};
+
+use crate::config::node::{DiscoveryRange, NodeConfig};
+use crate::frame::{Frame, Particle};
+use crate::msgs::{self, *};
+use crate::node::{Inbox, Input, PumpMode, Rejection, Sink, SinkError, Status, inputs};
+use crate::sim::World;
+
+/// Why the adapter could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum Ros2Error {
+    /// `ROS_DOMAIN_ID` is not a domain number.
+    #[error("ROS_DOMAIN_ID={0:?} is not a domain id in 0..=232")]
+    DomainId(String),
+    /// The DDS participant could not be created.
+    #[error("cannot create the DDS participant: {0}")]
+    Participant(String),
+    /// A node, topic, publisher, subscription or service could not be created.
+    #[error("cannot create {what}: {message}")]
+    Create {
+        /// What.
+        what: String,
+        /// Why.
+        message: String,
+    },
+}
+
+fn create_err(what: impl Into<String>) -> impl FnOnce(ros2_client::CreateError) -> Ros2Error {
+    let what = what.into();
+    move |e| Ros2Error::Create {
+        what,
+        message: format!("{e:?}"),
+    }
+}
+
+/// The domain: the config's, else `ROS_DOMAIN_ID`, else 0.
+pub fn domain_id(config: &NodeConfig) -> Result<u16, Ros2Error> {
+    if let Some(d) = config.ros2.domain_id {
+        return Ok(d);
+    }
+    match std::env::var("ROS_DOMAIN_ID") {
+        Ok(s) if s.trim().is_empty() => Ok(0),
+        Ok(s) => s
+            .trim()
+            .parse::<u16>()
+            .ok()
+            .filter(|d| *d <= 232)
+            .ok_or(Ros2Error::DomainId(s)),
+        Err(_) => Ok(0),
+    }
+}
+
+/// The networks the participant may use: loopback unless the config asks for the subnet
+/// and `ROS_AUTOMATIC_DISCOVERY_RANGE` does not narrow it (`LOCALHOST` or `OFF`).
+pub fn discovery_range(config: &NodeConfig) -> DiscoveryRange {
+    let env = std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").unwrap_or_default();
+    match (
+        config.ros2.discovery_range,
+        env.to_ascii_uppercase().as_str(),
+    ) {
+        (DiscoveryRange::Subnet, "LOCALHOST" | "OFF") => DiscoveryRange::Localhost,
+        (DiscoveryRange::Localhost, "SUBNET") => {
+            log::warn!(
+                "ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ignored: the node file keeps DDS on 127.0.0.1 (set ros2.discovery_range = \"subnet\" to widen it)"
+            );
+            DiscoveryRange::Localhost
+        }
+        (r, _) => r,
+    }
+}
+
+/// The ROS 2 adapter; a [`Sink`] of the node.
+pub struct Ros2Sink {
+    node: RosNode,
+    points: Publisher<PointCloud2>,
+    density: Publisher<DensityDiagnostics>,
+    diagnostics: Publisher<DiagnosticArray>,
+    markers: Publisher<MarkerArray>,
+    clock: Publisher<msgs::Clock>,
+    pump: Subscription<PumpCommand>,
+    note: Subscription<Note>,
+    services: Vec<(ServiceKind, Server<TriggerRequest, TriggerResponse>)>,
+    params: mpsc::Receiver<Result<Input, Rejection>>,
+    frame_id: String,
+    decimation: usize,
+    diagnostics_period: f64,
+    markers_period: f64,
+    last: [Option<f64>; 3],
+    dropped: u64,
+    topic_prefix: String,
+    // Keeps the DDS participant alive as long as the publishers.
+    _context: Context,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum ServiceKind {
+    Pause,
+    Resume,
+    Step,
+    Reset,
+}
+
+const POINTS: usize = 0;
+const DIAGNOSTICS: usize = 1;
+const MARKERS: usize = 2;
+
+impl Ros2Sink {
+    /// Starts the participant (domain from [`domain_id`], networks from
+    /// [`discovery_range`]), the node, its publishers, subscriptions, services and
+    /// parameters.
+    pub fn create(config: &NodeConfig, world: &World) -> Result<Self, Ros2Error> {
+        let domain = domain_id(config)?;
+        let mut b = DomainParticipantBuilder::new(domain);
+        let range = discovery_range(config);
+        if range == DiscoveryRange::Localhost {
+            b = b.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+        }
+        let dp = b
+            .build()
+            .map_err(|e| Ros2Error::Participant(format!("{e:?}")))?;
+        let context =
+            Context::from_domain_participant(dp).map_err(create_err("the ROS 2 context"))?;
+        let r = &config.ros2;
+
+        let (tx, params) = mpsc::channel();
+        let tx = Mutex::new(tx);
+        let jitter = world.params().fountain.jitter;
+        let options = RosNodeOptions::new()
+            .enable_rosout(true)
+            .declare_parameter(
+                "solver_iterations",
+                ParameterValue::Integer(world.params().solver.iterations as i64),
+            )
+            .declare_parameter(
+                "pump_speed",
+                ParameterValue::Double(world.params().fountain.speed as f64),
+            )
+            .declare_parameter(
+                "points_rate_hz",
+                ParameterValue::Double(config.points.rate_hz),
+            )
+            .parameter_validator(Box::new(move |name, value| {
+                parameter_input(name, value, jitter)
+                    .map(|_| ())
+                    .map_err(|e| e.reason)
+            }))
+            .parameter_set_action(Box::new(move |name, value| {
+                let input = parameter_input(name, value, jitter);
+                let _ = tx.lock().map(|t| t.send(input));
+                Ok(())
+            }));
+        let name = NodeName::new(&r.namespace, &r.name).map_err(|e| Ros2Error::Create {
+            what: "the node name".into(),
+            message: format!("{e:?}"),
+        })?;
+        let mut node = context
+            .new_node(name, options)
+            .map_err(|e| Ros2Error::Create {
+                what: "the node".into(),
+                message: format!("{e:?}"),
+            })?;
+        // Parameter services and graph upkeep run on their own thread, off the sim loop.
+        match node.spinner() {
+            Ok(spinner) => {
+                std::thread::Builder::new()
+                    .name("ros2-spinner".into())
+                    .spawn(move || {
+                        if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                            log::warn!("ROS 2 spinner stopped: {e:?}");
+                        }
+                    })
+                    .map_err(|e| Ros2Error::Create {
+                        what: "the spinner thread".into(),
+                        message: e.to_string(),
+                    })?;
+            }
+            Err(e) => log::warn!("no ROS 2 parameter services: {e:?}"),
+        }
+
+        let ns = r.namespace.trim_end_matches('/');
+        let topic_prefix = format!("{ns}/{}", r.name);
+        let out_qos = QosProfile::publisher_default()
+            .reliability(Reliability::Reliable {
+                when_full: WhenFull::Fail,
+            })
+            .history(History::KeepLast { depth: r.depth })
+            .durability(Durability::Volatile);
+        let latched = out_qos
+            .clone()
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1 });
+        let in_qos = QosProfile::subscription_default()
+            .reliability(Reliability::Reliable {
+                when_full: WhenFull::Fail,
+            })
+            .history(History::KeepLast { depth: 10 });
+
+        fn topic_name(full: &str) -> Result<Name, Ros2Error> {
+            Name::parse(full).map_err(|e| Ros2Error::Create {
+                what: format!("topic name {full}"),
+                message: format!("{e:?}"),
+            })
+        }
+        macro_rules! publisher {
+            ($t:ty, $name:expr, $qos:expr) => {{
+                let full: String = $name;
+                let topic = node
+                    .create_topic(
+                        &topic_name(&full)?,
+                        MessageTypeName::new(<$t>::PACKAGE, <$t>::NAME),
+                        &$qos,
+                    )
+                    .map_err(create_err(format!("topic {full}")))?;
+                node.create_publisher::<$t>(&topic, None)
+                    .map_err(create_err(format!("publisher {full}")))?
+            }};
+        }
+        macro_rules! subscription {
+            ($t:ty, $name:expr) => {{
+                let full: String = $name;
+                let topic = node
+                    .create_topic(
+                        &topic_name(&full)?,
+                        MessageTypeName::new(<$t>::PACKAGE, <$t>::NAME),
+                        &in_qos,
+                    )
+                    .map_err(create_err(format!("topic {full}")))?;
+                node.create_subscription::<$t>(&topic, None)
+                    .map_err(create_err(format!("subscription {full}")))?
+            }};
+        }
+        let points = publisher!(PointCloud2, format!("{topic_prefix}/points"), out_qos);
+        let density = publisher!(
+            DensityDiagnostics,
+            format!("{topic_prefix}/density"),
+            out_qos
+        );
+        let diagnostics = publisher!(DiagnosticArray, format!("{ns}/diagnostics"), out_qos);
+        let markers = publisher!(MarkerArray, format!("{topic_prefix}/markers"), latched);
+        let clock = publisher!(msgs::Clock, format!("{ns}/clock"), out_qos);
+        let pump = subscription!(PumpCommand, format!("{topic_prefix}/pump"));
+        let note = subscription!(Note, format!("{topic_prefix}/note"));
+
+        let service_qos = QosProfile::publisher_default()
+            .history(History::KeepLast { depth: 10 })
+            .reliability(Reliability::Reliable {
+                when_full: WhenFull::Fail,
+            });
+        let mut services = Vec::new();
+        for (kind, base) in [
+            (ServiceKind::Pause, "pause"),
+            (ServiceKind::Resume, "resume"),
+            (ServiceKind::Step, "step"),
+            (ServiceKind::Reset, "reset"),
+        ] {
+            let full = format!("{topic_prefix}/{base}");
+            let server = node
+                .create_server::<TriggerRequest, TriggerResponse>(
+                    ServiceMapping::Enhanced,
+                    &topic_name(&full)?,
+                    &ServiceTypeName::new("std_srvs", "Trigger"),
+                    service_qos.clone(),
+                    service_qos.clone(),
+                )
+                .map_err(create_err(format!("service {full}")))?;
+            services.push((kind, server));
+        }
+        log::info!(
+            "ROS 2 node {} on domain {domain}, {} ({} particles)",
+            node.fully_qualified_name(),
+            match range {
+                DiscoveryRange::Localhost => "127.0.0.1 only",
+                DiscoveryRange::Subnet => "every interface",
+            },
+            world.len(),
+        );
+        Ok(Self {
+            node,
+            points,
+            density,
+            diagnostics,
+            markers,
+            clock,
+            pump,
+            note,
+            services,
+            params,
+            frame_id: r.frame_id.clone(),
+            decimation: config.points.decimation as usize,
+            diagnostics_period: 1.0 / r.diagnostics_rate_hz,
+            markers_period: 1.0 / r.markers_rate_hz,
+            last: [None; 3],
+            dropped: 0,
+            topic_prefix,
+            _context: context,
+        })
+    }
+
+    /// Samples not delivered because a reader's window was full, since start.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    fn due(&mut self, which: usize, t: f64, period: f64) -> bool {
+        // Half a step of slack so a rate that divides the step rate stays exact.
+        let due = self.last[which].is_none_or(|last| t < last || t - last >= period - 1e-6);
+        if due {
+            self.last[which] = Some(t);
+        }
+        due
+    }
+
+    fn send<M: serde::Serialize>(
+        dropped: &mut u64,
+        publisher: &Publisher<M>,
+        msg: M,
+        topic: &str,
+    ) -> Result<(), SinkError> {
+        use ros2_client::WriteError;
+        match publisher.publish(msg) {
+            Ok(()) => Ok(()),
+            Err(WriteError::WouldBlock { .. }) => {
+                *dropped += 1;
+                Ok(())
+            }
+            Err(e) => Err(SinkError {
+                sink: "ros2",
+                message: format!("{topic}: {e}"),
+            }),
+        }
+    }
+}
+
+fn parameter_input(name: &str, value: &ParameterValue, jitter: f32) -> Result<Input, Rejection> {
+    let src = "parameter";
+    match (name, value) {
+        ("solver_iterations", ParameterValue::Integer(n)) => inputs::validate_iterations(src, *n),
+        ("pump_speed", ParameterValue::Double(v)) => {
+            inputs::validate_pump(src, 1, *v as f32, jitter)
+        }
+        ("points_rate_hz", ParameterValue::Double(v)) => inputs::validate_publish_rate(src, *v),
+        (n, v) => Err(Rejection::new(
+            src,
+            format!(
+                "{n} cannot be set to {v:?} (solver_iterations: integer, pump_speed and points_rate_hz: double)"
+            ),
+        )),
+    }
+}
+
+/// `/fountain/points` for `particles` (every `decimation`-th), in the 32-byte layout of
+/// [`Particle`]: x, y, z, density, vx, vy, vz, rgb, little-endian.
+pub fn point_cloud(particles: &[Particle], decimation: usize, header: Header) -> PointCloud2 {
+    let names = ["x", "y", "z", "density", "vx", "vy", "vz", "rgb"];
+    let fields = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| PointField {
+            name: (*n).into(),
+            offset: 4 * i as u32,
+            // rgb is FLOAT32 holding the packed 0x00RRGGBB bits: the PCL convention rviz2
+            // and Foxglove decode as colour.
+            datatype: PointField::FLOAT32,
+            count: 1,
+        })
+        .collect();
+    let step = decimation.max(1);
+    let n = particles.len().div_ceil(step);
+    let mut data = Vec::with_capacity(n * 32);
+    let mut dense = true;
+    for p in particles.iter().step_by(step) {
+        for v in [p.x, p.y, p.z, p.density, p.vx, p.vy, p.vz] {
+            dense &= v.is_finite();
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+        data.extend_from_slice(&p.rgb.to_le_bytes());
+    }
+    PointCloud2 {
+        header,
+        height: 1,
+        width: n as u32,
+        fields,
+        is_bigendian: false,
+        point_step: 32,
+        row_step: 32 * n as u32,
+        data,
+        is_dense: dense,
+    }
+}
+
+/// `/fountain/density` for a frame.
+pub fn density_message(frame: &Frame, status: &Status, header: Header) -> DensityDiagnostics {
+    let d = &frame.diagnostics;
+    DensityDiagnostics {
+        header,
+        step: d.step,
+        particle_count: d.particles,
+        rest_density: d.rest_density,
+        mean_density: d.mean_density,
+        max_density: d.max_density,
+        mean_error: d.mean_error,
+        max_error: d.max_error,
+        solver_iterations: d.iterations,
+        pump_speed: d.pump_speed,
+        step_time: d.step_time.as_secs_f32(),
+        real_time_factor: status.real_time_factor,
+        rejected_inputs: status.rejected_inputs,
+    }
+}
+
+/// Mean density error (%) above which `/diagnostics` warns.
+pub const WARN_MEAN_ERROR: f32 = 1.0;
+/// Mean density error (%) above which `/diagnostics` reports an error.
+pub const ERROR_MEAN_ERROR: f32 = 5.0;
+
+/// `/diagnostics`: one status for the solver (density error), one for the loop (real-time
+/// factor, rejected inputs).
+pub fn diagnostics_message(
+    frame: &Frame,
+    status: &Status,
+    warn_below_rtf: f32,
+    header: Header,
+) -> DiagnosticArray {
+    let d = &frame.diagnostics;
+    let kv = |k: &str, v: String| KeyValue {
+        key: k.into(),
+        value: v,
+    };
+    let (level, message) = if !d.mean_error.is_finite() || d.mean_error > ERROR_MEAN_ERROR {
+        (DiagnosticStatus::ERROR, "density error too large")
+    } else if d.mean_error > WARN_MEAN_ERROR {
+        (DiagnosticStatus::WARN, "density error high")
+    } else {
+        (DiagnosticStatus::OK, "ok")
+    };
+    let solver = DiagnosticStatus {
+        level,
+        name: "fountain: solver".into(),
+        message: message.into(),
+        hardware_id: "fountain".into(),
+        values: vec![
+            kv("step", d.step.to_string()),
+            kv("sim_time_s", format!("{:.4}", d.time)),
+            kv("particles", d.particles.to_string()),
+            kv("mean_density", format!("{:.2}", d.mean_density)),
+            kv("mean_error_pct", format!("{:.4}", d.mean_error)),
+            kv("max_error_pct", format!("{:.4}", d.max_error)),
+            kv("iterations", d.iterations.to_string()),
+            kv("pump_speed", format!("{:.3}", d.pump_speed)),
+            kv("max_speed", format!("{:.3}", d.max_speed)),
+        ],
+    };
+    let behind = status.real_time && status.real_time_factor < warn_below_rtf;
+    let lp = DiagnosticStatus {
+        level: if behind {
+            DiagnosticStatus::WARN
+        } else {
+            DiagnosticStatus::OK
+        },
+        name: "fountain: loop".into(),
+        message: if behind {
+            "cannot keep up with real time".into()
+        } else if status.paused {
+            "paused".into()
+        } else {
+            "ok".into()
+        },
+        hardware_id: "fountain".into(),
+        values: vec![
+            kv(
+                "real_time_factor",
+                format!("{:.3}", status.real_time_factor),
+            ),
+            kv(
+                "step_time_ms",
+                format!("{:.3}", d.step_time.as_secs_f64() * 1e3),
+            ),
+            kv("paused", status.paused.to_string()),
+            kv("rejected_inputs", status.rejected_inputs.to_string()),
+            kv(
+                "pump_mode",
+                match status.pump_mode {
+                    PumpMode::Music => "music",
+                    PumpMode::Manual => "manual",
+                }
+                .into(),
+            ),
+        ],
+    };
+    DiagnosticArray {
+        header,
+        status: vec![solver, lp],
+    }
+}
+
+/// `/fountain/markers`: the basin's edges (a line list) and the faucet (a cylinder).
+pub fn markers_message(world: &World, header: Header) -> MarkerArray {
+    let p = world.params();
+    let (lo, hi) = (p.basin.min.map(f64::from), p.basin.max.map(f64::from));
+    let corner = |i: usize| Point {
+        x: if i & 1 == 0 { lo[0] } else { hi[0] },
+        y: if i & 2 == 0 { lo[1] } else { hi[1] },
+        z: if i & 4 == 0 { lo[2] } else { hi[2] },
+    };
+    let mut points = Vec::with_capacity(24);
+    for a in 0..8usize {
+        for bit in [1, 2, 4] {
+            if a & bit == 0 {
+                points.push(corner(a));
+                points.push(corner(a | bit));
+            }
+        }
+    }
+    let basin = Marker {
+        header: header.clone(),
+        ns: "fountain".into(),
+        id: 0,
+        type_: Marker::LINE_LIST,
+        action: Marker::ADD,
+        scale: Vector3 {
+            x: 0.02,
+            ..Default::default()
+        },
+        color: ColorRGBA {
+            r: 0.8,
+            g: 0.8,
+            b: 0.8,
+            a: 1.0,
+        },
+        points,
+        ..Default::default()
+    };
+    let mut markers = vec![basin];
+    if p.fountain.enabled {
+        let c = p.faucet_center();
+        let height = p.fountain.height as f64;
+        markers.push(Marker {
+            header,
+            ns: "fountain".into(),
+            id: 1,
+            type_: Marker::CYLINDER,
+            action: Marker::ADD,
+            pose: Pose {
+                position: Point {
+                    x: c[0] as f64,
+                    y: c[1] as f64,
+                    z: lo[2] + 0.5 * height,
+                },
+                orientation: Quaternion::default(),
+            },
+            scale: Vector3 {
+                x: p.fountain.diameter as f64,
+                y: p.fountain.diameter as f64,
+                z: height,
+            },
+            color: ColorRGBA {
+                r: 0.2,
+                g: 0.4,
+                b: 1.0,
+                a: 0.5,
+            },
+            ..Default::default()
+        });
+    }
+    MarkerArray { markers }
+}
+
+impl Sink for Ros2Sink {
+    fn name(&self) -> &'static str {
+        "ros2"
+    }
+
+    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+        let t = frame.diagnostics.time;
+        let header = Header {
+            stamp: Time::from_nanos(frame.sim_time_ns()),
+            frame_id: self.frame_id.clone(),
+        };
+        let prefix = self.topic_prefix.clone();
+        let d = &mut self.dropped;
+        Self::send(
+            d,
+            &self.clock,
+            msgs::Clock {
+                clock: header.stamp,
+            },
+            "/clock",
+        )?;
+        Self::send(
+            d,
+            &self.density,
+            density_message(frame, status, header.clone()),
+            "density",
+        )?;
+        let points_period = if status.points_rate_hz > 0.0 {
+            1.0 / status.points_rate_hz
+        } else {
+            0.0
+        };
+        if self.due(POINTS, t, points_period) {
+            let cloud = point_cloud(&frame.particles, self.decimation, header.clone());
+            Self::send(&mut self.dropped, &self.points, cloud, &prefix)?;
+        }
+        if self.due(DIAGNOSTICS, t, self.diagnostics_period) {
+            let msg = diagnostics_message(frame, status, 0.9, header.clone());
+            Self::send(&mut self.dropped, &self.diagnostics, msg, "/diagnostics")?;
+        }
+        if self.due(MARKERS, t, self.markers_period) {
+            let msg = markers_message(world, header);
+            Self::send(&mut self.dropped, &self.markers, msg, "markers")?;
+        }
+        Ok(())
+    }
+
+    fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
+        let pump_src = format!("{}/pump", self.topic_prefix);
+        loop {
+            match self.pump.take() {
+                Ok(Some((m, _))) => inbox.offer(inputs::validate_pump(
+                    &pump_src,
+                    m.mode as u32,
+                    m.speed,
+                    m.jitter,
+                )),
+                Ok(None) => break,
+                Err(e) => inbox.reject(Rejection::new(&pump_src, format!("malformed: {e:?}"))),
+            }
+        }
+        let note_src = format!("{}/note", self.topic_prefix);
+        loop {
+            match self.note.take() {
+                Ok(Some((m, _))) => inbox.offer(inputs::validate_note(
+                    &note_src, m.pitch, m.loudness, m.duration,
+                )),
+                Ok(None) => break,
+                Err(e) => inbox.reject(Rejection::new(&note_src, format!("malformed: {e:?}"))),
+            }
+        }
+        while let Ok(p) = self.params.try_recv() {
+            inbox.offer(p);
+        }
+        for (kind, server) in &self.services {
+            loop {
+                let id = match server.receive_request() {
+                    Ok(Some((id, _))) => id,
+                    Ok(None) => break,
+                    Err(e) => {
+                        log::warn!("bad service request: {e:?}");
+                        break;
+                    }
+                };
+                let step = status.steps_taken;
+                let (input, success, message) = match kind {
+                    ServiceKind::Pause => (Input::Pause, true, format!("paused at step {step}")),
+                    ServiceKind::Resume => (Input::Resume, true, format!("resumed at step {step}")),
+                    ServiceKind::Step if status.paused => {
+                        (Input::Step, true, format!("stepping from step {step}"))
+                    }
+                    ServiceKind::Step => (
+                        Input::Step,
+                        false,
+                        "not paused: call pause first".to_string(),
+                    ),
+                    ServiceKind::Reset => (Input::Reset, true, "reset to step 0".to_string()),
+                };
+                inbox.push(input);
+                if let Err(e) = server.send_response(id, TriggerResponse { success, message }) {
+                    log::warn!("cannot answer a service call: {e:?}");
+                }
+            }
+        }
+    }
+
+    fn finish(&mut self) -> Result<(), SinkError> {
+        log::info!(
+            "ROS 2 node {} stopping ({} samples dropped for full readers)",
+            self.node.fully_qualified_name(),
+            self.dropped
+        );
+        Ok(())
+    }
+}
