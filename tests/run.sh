@@ -16,3 +16,14 @@ echo "== tests"
 cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
+
+echo "== ROS 2 peer tests (rclpy)"
+if ! command -v tcpdump >/dev/null 2>&1; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tcpdump >/dev/null
+fi
+bash tests/peers/setup_env.sh
+(
+    . target/peers-env.sh
+    cd tests/peers
+    FOUNTAIN_BIN="$PWD/../../target/debug/fountain" python -m pytest -q -p no:cacheprovider .
+)

@@ -1,0 +1,26 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Fast DDS (rclpy) peers of the tests: UDP on 127.0.0.1 only, no shared memory.
+     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST alone keeps discovery local but still
+     advertises the machine's other addresses as unicast locators, and RustDDS then sends
+     to them (192.0.2.x on lo); this profile advertises 127.0.0.1 only. -->
+<dds xmlns="http://www.eprosima.com">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="loopback_only" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>udp_loopback</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>

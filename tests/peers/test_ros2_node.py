@@ -1,0 +1,224 @@
+"""`fountain run` against real rclpy (Fast DDS): outputs, services, commands, bad inputs,
+SIGINT, and no DDS packet off loopback."""
+
+import math
+import shutil
+import signal
+import subprocess
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from fountain_msgs.msg import DensityDiagnostics, Note, PumpCommand
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2, PointField
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from conftest import rtps_port_range
+
+FIELDS = ["x", "y", "z", "density", "vx", "vy", "vz", "rgb"]
+
+
+def test_outputs_reach_rclpy(start_node, ros):
+    node = start_node()
+    points = ros.collect(PointCloud2, "/fountain/points")
+    density = ros.collect(DensityDiagnostics, "/fountain/density")
+    diags = ros.collect(DiagnosticArray, "/diagnostics")
+    markers = ros.collect(MarkerArray, "/fountain/markers")
+    clock = ros.collect(Clock, "/clock")
+    ros.spin_until(
+        lambda: points and density and diags and markers and len(clock) > 1,
+        what="points, density, diagnostics, markers and clock",
+    )
+    cloud = points[-1]
+    assert [f.name for f in cloud.fields] == FIELDS
+    assert all(f.datatype == PointField.FLOAT32 and f.count == 1 for f in cloud.fields)
+    assert [f.offset for f in cloud.fields] == list(range(0, 32, 4))
+    assert cloud.height == 1
+    assert cloud.width == density[-1].particle_count > 0
+    assert cloud.point_step == 32 and cloud.row_step == 32 * cloud.width
+    assert len(cloud.data) == 32 * cloud.width and not cloud.is_bigendian
+    assert cloud.is_dense
+    assert cloud.header.frame_id == "map"
+    status = {s.name: s for s in diags[-1].status}
+    assert "fountain: solver" in status
+    keys = {kv.key for kv in status["fountain: solver"].values}
+    assert {"mean_error_pct", "particles", "step"} <= keys
+    assert status["fountain: solver"].level in (b"\x00", b"\x01", b"\x02", 0, 1, 2)
+    types = sorted(m.type for m in markers[-1].markers)
+    assert types == [3, 5], "a cylinder (faucet) and a line list (box)"
+    # /clock is simulation time, and advances.
+    t = [c.clock.sec + 1e-9 * c.clock.nanosec for c in clock]
+    assert t[-1] > t[0] >= 0
+    assert node.stop() == 0
+
+
+def last_step(density):
+    return density[-1].step if density else None
+
+
+def test_pause_step_resume_reset(start_node, ros):
+    start_node("--paused")
+    density = ros.collect(DensityDiagnostics, "/fountain/density")
+    ros.spin_for(1.0)
+    assert density == [], "paused from the start: no step"
+    r = ros.call(Trigger, "/fountain/step", Trigger.Request())
+    assert r.success, r.message
+    ros.spin_until(lambda: len(density) == 1, what="one step")
+    assert density[0].step == 0
+    ros.call(Trigger, "/fountain/step", Trigger.Request())
+    ros.spin_until(lambda: len(density) == 2, what="a second step")
+    assert density[1].step == 1
+    ros.spin_for(0.5)
+    assert len(density) == 2, "still paused"
+
+    assert ros.call(Trigger, "/fountain/resume", Trigger.Request()).success
+    ros.spin_until(lambda: last_step(density) >= 10, what="steps after resume")
+    assert ros.call(Trigger, "/fountain/pause", Trigger.Request()).success
+    ros.spin_for(0.5)
+    held = last_step(density)
+    ros.spin_for(1.0)
+    assert last_step(density) == held, "no step while paused"
+    # Step while running is refused and says why.
+    assert ros.call(Trigger, "/fountain/resume", Trigger.Request()).success
+    r = ros.call(Trigger, "/fountain/step", Trigger.Request())
+    assert not r.success and "not paused" in r.message
+
+    ros.spin_until(lambda: last_step(density) > held + 3, what="running again")
+    assert ros.call(Trigger, "/fountain/reset", Trigger.Request()).success
+    n = len(density)
+    ros.spin_until(
+        lambda: any(d.step < 3 for d in density[n:]), what="step count back near 0"
+    )
+
+
+def test_pump_and_note_change_pump_speed(start_node, ros):
+    start_node()
+    density = ros.collect(DensityDiagnostics, "/fountain/density")
+    pump = ros.node.create_publisher(PumpCommand, "/fountain/pump", 10)
+    note = ros.node.create_publisher(Note, "/fountain/note", 10)
+    ros.spin_until(lambda: density, what="density")
+    base = density[-1].pump_speed
+    assert base == pytest.approx(5.0)  # small.toml's speed
+    ros.spin_until(lambda: pump.get_subscription_count() > 0, what="pump subscription")
+
+    ros.node.get_logger().info("manual 2.5")
+    pump.publish(PumpCommand(mode=PumpCommand.MODE_MANUAL, speed=2.5, jitter=0.0))
+    ros.spin_until(lambda: density[-1].pump_speed == pytest.approx(2.5), what="manual speed")
+
+    # Back to music; a note two octaves... one octave above middle C: a faster jet.
+    pump.publish(PumpCommand(mode=PumpCommand.MODE_MUSIC))
+    ros.spin_until(lambda: note.get_subscription_count() > 0, what="note subscription")
+    ros.spin_for(0.3)
+    note.publish(Note(pitch=72.0, loudness=1.0, duration=0.0))
+    ros.spin_until(lambda: density[-1].pump_speed > base * 1.2, what="a faster pump")
+    high = density[-1].pump_speed
+    note.publish(Note(pitch=48.0, loudness=1.0, duration=0.0))
+    ros.spin_until(lambda: density[-1].pump_speed < base, what="a slower pump")
+    assert density[-1].pump_speed < high
+    assert density[-1].rejected_inputs == 0
+
+
+def test_bad_inputs_are_rejected_counted_and_the_node_goes_on(start_node, ros):
+    node = start_node()
+    density = ros.collect(DensityDiagnostics, "/fountain/density")
+    pump = ros.node.create_publisher(PumpCommand, "/fountain/pump", 10)
+    note = ros.node.create_publisher(Note, "/fountain/note", 10)
+    ros.spin_until(lambda: density, what="density")
+    ros.spin_until(
+        lambda: pump.get_subscription_count() and note.get_subscription_count(),
+        what="subscriptions",
+    )
+    ros.spin_for(0.3)
+    pump.publish(PumpCommand(mode=PumpCommand.MODE_MANUAL, speed=math.nan, jitter=0.0))
+    note.publish(Note(pitch=200.0, loudness=1.0, duration=0.0))
+    # CDR_LE header, then `mode` and one byte of `speed`: a truncated PumpCommand.
+    pump.publish(b"\x00\x01\x00\x00\x01\x00\x00\x00\x00")
+    ros.spin_until(lambda: density[-1].rejected_inputs == 3, what="three rejections")
+    assert density[-1].pump_speed == pytest.approx(5.0), "state never saw them"
+    step = density[-1].step
+    ros.spin_until(lambda: density[-1].step > step + 5, what="the node keeps stepping")
+    assert node.stop() == 0
+    out = node.output()
+    assert "speed" in out and "pitch" in out and "malformed" in out, out[-3000:]
+
+
+def test_sigint_and_sigterm_stop_cleanly(start_node, ros):
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        node = start_node()
+        density = ros.collect(DensityDiagnostics, "/fountain/density")
+        ros.spin_until(lambda: density, what="the node running")
+        assert node.stop(sig) == 0, node.output()[-2000:]
+        assert "stopped after" in node.output()
+
+
+def test_steps_limit_exits_zero(start_node):
+    node = start_node("--steps", "5", "--as-fast-as-possible")
+    assert node.proc.wait(timeout=60) == 0
+    assert "stopped after 5 steps" in node.output()
+
+
+def test_parameters_are_validated(start_node, ros):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    start_node()
+    density = ros.collect(DensityDiagnostics, "/fountain/density")
+    ros.spin_until(lambda: density, what="density")
+
+    def set_param(name, value):
+        req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        return ros.call(SetParameters, "/fountain/set_parameters", req).results[0]
+
+    assert set_param("pump_speed", 3.5).successful
+    ros.spin_until(lambda: density[-1].pump_speed == pytest.approx(3.5), what="pump speed")
+    assert set_param("solver_iterations", 2).successful
+    ros.spin_until(lambda: density[-1].solver_iterations == 2, what="iterations")
+    bad = set_param("solver_iterations", 0)
+    assert not bad.successful and bad.reason
+    assert not set_param("pump_speed", -1.0).successful
+    ros.spin_for(0.3)
+    assert density[-1].solver_iterations == 2
+    assert density[-1].pump_speed == pytest.approx(3.5)
+
+
+def test_no_dds_traffic_leaves_loopback(start_node, ros, domain, tmp_path):
+    # Every interface (-i any): our domain's RTPS ports, or any UDP datagram that starts
+    # with the RTPS magic. Datagrams on lo are fine; anything on another interface left
+    # loopback. (Known: a few datagrams go to this host's own eth0 address, routed over
+    # lo; they never leave the machine. See the README.)
+    assert shutil.which("tcpdump"), "tests/run.sh installs tcpdump"
+    lo, hi = rtps_port_range(domain)
+    flt = (
+        f"udp and (portrange {lo}-{hi} or udp[8:4] = 0x52545053)"
+    )
+    pcap = tmp_path / "off_loopback.pcap"
+    dump = subprocess.Popen(
+        ["tcpdump", "-i", "any", "-n", "-U", "-w", str(pcap), flt],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        time.sleep(1.0)
+        assert dump.poll() is None, dump.stderr.read().decode()
+        node = start_node()
+        density = ros.collect(DensityDiagnostics, "/fountain/density")
+        pump = ros.node.create_publisher(PumpCommand, "/fountain/pump", 10)
+        ros.spin_until(lambda: len(density) > 30, what="traffic")
+        pump.publish(PumpCommand(mode=1, speed=1.0, jitter=0.0))
+        ros.spin_for(1.0)
+        assert node.stop() == 0
+    finally:
+        dump.send_signal(signal.SIGINT)
+        try:
+            dump.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            dump.kill()
+            dump.wait(timeout=10)
+    lines = subprocess.run(
+        ["tcpdump", "-r", str(pcap), "-n"], capture_output=True, text=True
+    ).stdout.splitlines()
+    assert len(lines) > 30, "the capture saw the test's own loopback traffic"
+    off = [line for line in lines if line.split()[1] != "lo"]
+    assert off == [], "RTPS packets off loopback:\n" + "\n".join(off[:20])
