@@ -108,6 +108,8 @@ pub struct Ros2Sink {
     markers_period: f64,
     last: [Option<f64>; 3],
     dropped: u64,
+    /// Clouds published and the wall time building and sending them took.
+    points_cost: (u64, std::time::Duration),
     topic_prefix: String,
     // Keeps the DDS participant alive as long as the publishers.
     _context: Context,
@@ -312,6 +314,7 @@ impl Ros2Sink {
             markers_period: 1.0 / r.markers_rate_hz,
             last: [None; 3],
             dropped: 0,
+            points_cost: (0, std::time::Duration::ZERO),
             topic_prefix,
             _context: context,
         })
@@ -619,8 +622,11 @@ impl Sink for Ros2Sink {
             0.0
         };
         if self.due(POINTS, t, points_period) {
+            let started = std::time::Instant::now();
             let cloud = point_cloud(&frame.particles, self.decimation, header.clone());
             Self::send(&mut self.dropped, &self.points, cloud, &prefix)?;
+            self.points_cost.0 += 1;
+            self.points_cost.1 += started.elapsed();
         }
         if self.due(DIAGNOSTICS, t, self.diagnostics_period) {
             let msg = diagnostics_message(frame, status, 0.9, header.clone());
@@ -693,9 +699,11 @@ impl Sink for Ros2Sink {
     }
 
     fn finish(&mut self) -> Result<(), SinkError> {
+        let (n, t) = self.points_cost;
         log::info!(
-            "ROS 2 node {} stopping ({} samples dropped for full readers)",
+            "ROS 2 node {} stopping: {n} clouds published, {:.2} ms each to build and send; {} samples dropped for full readers",
             self.node.fully_qualified_name(),
+            t.as_secs_f64() * 1e3 / n.max(1) as f64,
             self.dropped
         );
         Ok(())

@@ -9,6 +9,9 @@
       <transport_descriptor>
         <transport_id>udp_loopback</transport_id>
         <type>UDPv4</type>
+        <!-- Room for a whole 3 MB cloud burst (the kernel caps it at net.core.rmem_max). -->
+        <receiveBufferSize>8388608</receiveBufferSize>
+        <maxMessageSize>65500</maxMessageSize>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>
