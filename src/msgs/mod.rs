@@ -33,8 +33,10 @@ pub enum CdrError {
     Body(String),
 }
 
-/// Encodes `msg` to the bytes a ROS 2 publisher sends: the 4-byte `CDR_LE` encapsulation
-/// header, then the little-endian CDR body.
+/// Encodes `msg` as a ROS 2 sample: the 4-byte `CDR_LE` encapsulation header, then the
+/// little-endian CDR body, exactly as rclpy's `serialize_message` writes it (what MCAP
+/// stores). The node's RustDDS publisher sends the same bytes, but pads samples that fit
+/// one datagram with up to 3 zero bytes to a multiple of 4 (`tests/peers` checks both).
 pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, CdrError> {
     let mut out = CDR_LE_HEADER.to_vec();
     let body = cdr_encoding::to_vec::<T, byteorder::LittleEndian>(msg)

@@ -222,3 +222,33 @@ def test_no_dds_traffic_leaves_loopback(start_node, ros, domain, tmp_path):
     assert len(lines) > 30, "the capture saw the test's own loopback traffic"
     off = [line for line in lines if line.split()[1] != "lo"]
     assert off == [], "RTPS packets off loopback:\n" + "\n".join(off[:20])
+
+
+def test_wire_bytes_are_what_rclpy_would_write(start_node, ros):
+    # The node's samples, raw, equal rclpy's own serialisation of the same values: the
+    # CDR the Rust mirrors produce (and MCAP will record) is rosidl's. RustDDS pads a
+    # sample that fits one datagram with up to 3 zero bytes; rclpy's serialize_message
+    # (and fountain::msgs::encode) does not.
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    start_node()
+    raw = {}
+    for t, topic in [
+        (DensityDiagnostics, "/fountain/density"),
+        (DiagnosticArray, "/diagnostics"),
+        (MarkerArray, "/fountain/markers"),
+        (PointCloud2, "/fountain/points"),
+        (Clock, "/clock"),
+    ]:
+        got = []
+        ros.node.create_subscription(t, topic, got.append, 10, raw=True)
+        raw[t] = got
+    ros.spin_until(lambda: all(raw.values()), what="a raw sample of every output")
+    for t, samples in raw.items():
+        b = samples[-1]
+        assert b[:4] == b"\x00\x01\x00\x00", t
+        theirs = serialize_message(deserialize_message(b, t))
+        # Same layout (the length, alignment included) and the same values; padding bytes
+        # are not compared: Fast CDR leaves them uninitialised.
+        assert 0 <= len(b) - len(theirs) < 4, (t.__name__, len(b), len(theirs))
+        assert deserialize_message(theirs, t) == deserialize_message(b, t), t.__name__
