@@ -21,6 +21,8 @@
 pub mod bench;
 pub mod config;
 pub mod frame;
+pub mod msgs;
+pub mod node;
 pub mod offline;
 pub mod plot;
 pub mod plot_font;
@@ -28,3 +30,4 @@ pub mod render;
 pub mod sim;
 pub mod trade;
 pub mod validation;
+pub mod transport;
