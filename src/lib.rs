@@ -21,5 +21,6 @@
 pub mod bench;
 pub mod config;
 pub mod frame;
+pub mod music;
 pub mod offline;
 pub mod sim;

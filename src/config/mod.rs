@@ -34,11 +34,22 @@ pub enum SceneError {
         /// The key, the value and the allowed range.
         source: InvalidParam,
     },
+    /// The MIDI file named by `music.midi` could not be played.
+    #[error("scene file {path}: music.midi: {source}")]
+    Midi {
+        /// The scene file.
+        path: PathBuf,
+        /// What went wrong with the MIDI file.
+        source: crate::music::midi::MidiError,
+    },
 }
 
-/// Parses a scene from TOML text; `path` is only used in error messages.
+/// Parses a scene from TOML text; `path` names the file in error messages, and a
+/// relative `music.midi` is resolved against its folder. A `music.midi` file is read
+/// here and its melody replaces the path in `music.notes`, so the simulation core
+/// never touches a file.
 pub fn parse_scene(text: &str, path: &Path) -> Result<SceneParams, SceneError> {
-    let scene: SceneParams = toml::from_str(text).map_err(|e| SceneError::Parse {
+    let mut scene: SceneParams = toml::from_str(text).map_err(|e| SceneError::Parse {
         path: path.into(),
         message: e.to_string().trim_end().into(),
     })?;
@@ -46,6 +57,18 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneParams, SceneError> {
         path: path.into(),
         source,
     })?;
+    if let Some(midi) = scene.music.midi.take() {
+        let file = path.parent().unwrap_or(Path::new("")).join(midi);
+        scene.music.notes = crate::music::midi::load_midi(&file, scene.music.track.take())
+            .map_err(|source| SceneError::Midi {
+                path: path.into(),
+                source,
+            })?;
+        scene.validate().map_err(|source| SceneError::Invalid {
+            path: path.into(),
+            source,
+        })?;
+    }
     Ok(scene)
 }
 

@@ -44,6 +44,8 @@ pub struct SceneParams {
     pub viscosity: ViscosityParams,
     /// The faucet at the centre of the basin floor.
     pub fountain: FountainParams,
+    /// How notes drive the pump, and the score to play (default: no score).
+    pub music: crate::music::MusicParams,
 }
 
 impl Default for SceneParams {
@@ -60,6 +62,7 @@ impl Default for SceneParams {
             vorticity: VorticityParams::default(),
             viscosity: ViscosityParams::default(),
             fountain: FountainParams::default(),
+            music: crate::music::MusicParams::default(),
         }
     }
 }
@@ -487,6 +490,7 @@ impl SceneParams {
             e.key = format!("fountain.{}", e.key);
             e
         })?;
+        self.music.validate(p.jitter)?;
         Ok(())
     }
 

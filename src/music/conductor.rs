@@ -1,0 +1,145 @@
+//! The conductor: plays a scene's score into the pump, one step at a time.
+
+use super::{Mapping, Note, Slew};
+use crate::sim::{Pump, SceneParams};
+
+/// The note sounding at time `t` in a score sorted by time: the last note that started
+/// at or before `t`, unless it is a rest or its `duration` (when not `0`) is over.
+/// `None` means silence.
+pub fn note_at(notes: &[Note], t: f64) -> Option<&Note> {
+    let k = notes.partition_point(|n| n.time <= t);
+    let n = notes.get(k.checked_sub(1)?)?;
+    let over = n.duration > 0.0 && t >= n.time + n.duration as f64;
+    (!n.is_rest() && !over).then_some(n)
+}
+
+/// Turns a score into pump settings: call [`Conductor::advance`] once before each step
+/// with the simulation time at the start of that step. The note is a pure function of
+/// the time; the speed is that note's target through a slew-rate limiter, so the same
+/// score and the same step times give the same speeds, bit for bit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Conductor {
+    notes: Vec<Note>,
+    mapping: Mapping,
+    slew: Slew,
+    jitter: f32,
+    dt: f32,
+}
+
+impl Conductor {
+    /// A conductor for `notes` (sorted by time), starting from the idle speed.
+    /// `dt` is the step length, s; `jitter` the pump's random variation, m/s.
+    pub fn new(notes: Vec<Note>, mapping: Mapping, slew_rate: f32, jitter: f32, dt: f32) -> Self {
+        Self {
+            slew: Slew::new(slew_rate, mapping.idle_speed),
+            notes,
+            mapping,
+            jitter,
+            dt,
+        }
+    }
+
+    /// The conductor of a scene's score, or `None` when the scene has no notes (a MIDI
+    /// path must have been loaded into `music.notes` by the scene loader).
+    pub fn from_scene(scene: &SceneParams) -> Option<Self> {
+        let m = &scene.music;
+        (!m.notes.is_empty()).then(|| {
+            Self::new(
+                m.notes.clone(),
+                m.mapping(),
+                m.slew_rate,
+                scene.fountain.jitter,
+                scene.time.dt,
+            )
+        })
+    }
+
+    /// The score.
+    pub fn notes(&self) -> &[Note] {
+        &self.notes
+    }
+
+    /// The note sounding at `t`, s (`None`: silence or a rest).
+    pub fn note_at(&self, t: f64) -> Option<&Note> {
+        note_at(&self.notes, t)
+    }
+
+    /// The pump setting for the step that starts at `t`: the speed moves one step's
+    /// worth of slew towards the target of the note sounding at `t`.
+    pub fn advance(&mut self, t: f64) -> Pump {
+        let target = self.mapping.target(note_at(&self.notes, t));
+        Pump {
+            speed: self.slew.advance(target, self.dt),
+            jitter: self.jitter,
+        }
+    }
+
+    /// The speed the last [`advance`](Self::advance) returned (before the first: the
+    /// idle speed), m/s.
+    pub fn speed(&self) -> f32 {
+        self.slew.value
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn n(time: f64, pitch: f32, duration: f32) -> Note {
+        Note {
+            time,
+            pitch,
+            loudness: 1.0,
+            duration,
+        }
+    }
+
+    #[test]
+    fn the_note_at_a_time_follows_starts_durations_and_rests() {
+        let s = [
+            n(0.5, 60.0, 0.0),
+            n(1.0, 62.0, 0.5),
+            n(2.0, -1.0, 0.0),
+            n(3.0, 64.0, 0.0),
+        ];
+        let p = |t| note_at(&s, t).map(|n| n.pitch);
+        assert_eq!(p(0.0), None, "before the first note");
+        assert_eq!(p(0.5), Some(60.0));
+        assert_eq!(p(0.99), Some(60.0), "duration 0 lasts until the next note");
+        assert_eq!(p(1.0), Some(62.0));
+        assert_eq!(p(1.49), Some(62.0));
+        assert_eq!(p(1.5), None, "its duration is over");
+        assert_eq!(p(2.5), None, "a rest");
+        assert_eq!(p(1e9), Some(64.0));
+        assert_eq!(note_at(&[], 1.0), None);
+    }
+
+    #[test]
+    fn the_conductor_is_deterministic_and_follows_the_melody() {
+        let notes: Vec<_> = (0..8)
+            .map(|i| n(i as f64, 60.0 + 2.0 * i as f32, 0.0))
+            .collect();
+        let mapping = Mapping::default();
+        let run = || {
+            let mut c = Conductor::new(notes.clone(), mapping, 60.0, 0.0, 1.0 / 60.0);
+            (0..480)
+                .map(|k| c.advance(k as f64 / 60.0).speed)
+                .collect::<Vec<_>>()
+        };
+        let a = run();
+        assert_eq!(a, run());
+        for i in 0..8 {
+            // the last step of each note: the target has been reached
+            let held = a[i * 60 + 59];
+            assert_eq!(held, mapping.pitch_speed(60.0 + 2.0 * i as f32));
+        }
+        for w in a.windows(2) {
+            assert!((w[1] - w[0]).abs() <= 1.0001);
+        }
+        assert!(
+            (a[0] - 2.0).abs() < 1e-6,
+            "one step of slew from the idle speed (1) towards 7.33: {}",
+            a[0]
+        );
+    }
+}
