@@ -19,6 +19,64 @@ pub enum Command {
     /// Measure the solver's speed.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Play a music or voice source as notes (`--dry-run`: print them as JSON lines).
+    Notes(NotesArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct NotesArgs {
+    #[command(subcommand)]
+    pub source: NotesSource,
+    /// Print the notes as JSON lines, as fast as possible, instead of publishing them.
+    #[arg(long, global = true)]
+    pub dry_run: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum NotesSource {
+    /// A standard MIDI file: the melody is the highest sounding note.
+    Midi {
+        /// The file (.mid).
+        file: PathBuf,
+        /// Play only this track (0-based; default: every track).
+        #[arg(long)]
+        track: Option<usize>,
+    },
+    /// A WAV file, or `-`: raw signed 16-bit little-endian mono PCM on standard input
+    /// (`arecord -f S16_LE -r 16000 -c 1 | fountain notes audio -`).
+    Audio(AudioArgs),
+    /// A hand-written score: TOML with `[[notes]]` tables (time, pitch, loudness, duration).
+    Score {
+        /// The file (.toml).
+        file: PathBuf,
+    },
+}
+
+#[derive(Debug, Args)]
+pub struct AudioArgs {
+    /// The WAV file, or `-` for raw PCM on standard input.
+    pub file: PathBuf,
+    /// Sample rate of the raw PCM on standard input, Hz (a WAV file says its own).
+    #[arg(long, default_value_t = 16000)]
+    pub rate: u32,
+    /// Analysis window, s (must hold two periods of --fmin).
+    #[arg(long, default_value_t = 0.04)]
+    pub window: f32,
+    /// Hop between windows, s: one note per hop.
+    #[arg(long, default_value_t = 0.01)]
+    pub hop: f32,
+    /// Lowest pitch looked for, Hz.
+    #[arg(long, default_value_t = 60.0)]
+    pub fmin: f32,
+    /// Highest pitch looked for, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    pub fmax: f32,
+    /// YIN threshold (lower: fewer, surer voiced windows).
+    #[arg(long, default_value_t = 0.15)]
+    pub threshold: f32,
+    /// Windows quieter than this (RMS, dBFS) are rests.
+    #[arg(long, default_value_t = -50.0, allow_negative_numbers = true)]
+    pub silence_db: f32,
 }
 
 /// Options every command that builds a world shares.

@@ -8,7 +8,10 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cli::{BenchCommand, BenchStepArgs, Cli, Command, SimulateArgs, WorldArgs};
+use cli::{
+    BenchCommand, BenchStepArgs, Cli, Command, NotesArgs, NotesSource, SimulateArgs, WorldArgs,
+};
+use fountain::music::{self, Conductor, NoteSink};
 use fountain::offline::{DiagnosticsCsv, write_positions};
 use fountain::sim::{MonotonicClock, World};
 
@@ -17,6 +20,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(args),
         Command::Bench(BenchCommand::Step(args)) => bench_step(args),
+        Command::Notes(args) => notes(args),
     }
 }
 
@@ -57,9 +61,18 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     bar.set_message(world.params().name.clone());
+    let mut conductor = Conductor::from_scene(world.params());
+    let mut jet = conductor.as_ref().map(|_| JetLog::default());
     let started = std::time::Instant::now();
     pool.install(|| -> Result<()> {
         for _ in 0..args.steps {
+            if let Some(c) = conductor.as_mut() {
+                let t = world.time();
+                world.set_pump(c.advance(t))?;
+                if let Some(log) = jet.as_mut() {
+                    log.step(c, &world);
+                }
+            }
             let d = world.step();
             if let Some(csv) = csv.as_mut() {
                 csv.row(d)?;
@@ -74,6 +87,9 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     }
     if let Some(path) = &args.positions {
         write_positions(path, &world.positions_by_id())?;
+    }
+    if let (Some(log), false) = (jet, args.quiet) {
+        log.print(&world);
     }
     if !args.quiet {
         let d = world.diagnostics();
@@ -90,6 +106,122 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             d.mean_error,
             d.max_speed,
         );
+    }
+    Ok(())
+}
+
+/// The jet's height during each note of a score: what `simulate` prints so a run shows
+/// the fountain following the melody.
+#[derive(Default)]
+struct JetLog {
+    /// (start time, pitch or -1, pump speed at the end, highest particle) per note.
+    rows: Vec<(f64, f32, f32, f32)>,
+    /// The note of the last step (`Some(None)`: silence).
+    note: Option<Option<music::Note>>,
+}
+
+impl JetLog {
+    fn step(&mut self, c: &Conductor, world: &World) {
+        let note = c.note_at(world.time()).copied();
+        if self.note != Some(note) {
+            let pitch = note.map_or(-1.0, |n| n.pitch);
+            self.rows.push((world.time(), pitch, 0.0, f32::MIN));
+            self.note = Some(note);
+        }
+        self.record(world, c.speed());
+    }
+
+    fn record(&mut self, world: &World, speed: f32) {
+        let top = world
+            .particles()
+            .pos
+            .iter()
+            .map(|p| p.z)
+            .fold(f32::MIN, f32::max);
+        if let Some(r) = self.rows.last_mut() {
+            r.2 = speed;
+            r.3 = r.3.max(top);
+        }
+    }
+
+    fn print(mut self, world: &World) {
+        let speed = world.pump().speed;
+        self.record(world, speed);
+        eprintln!("  time s | pitch | pump m/s | jet top m");
+        for (t, p, s, top) in &self.rows {
+            let pitch = if *p < 0.0 {
+                "rest".to_string()
+            } else {
+                format!("{p:.1}")
+            };
+            eprintln!("{t:>8.3} | {pitch:>5} | {s:>8.2} | {top:>9.2}");
+        }
+    }
+}
+
+fn notes(args: NotesArgs) -> Result<()> {
+    let mut sink: Box<dyn NoteSink> = if args.dry_run {
+        Box::new(music::JsonLines::new(std::io::BufWriter::new(
+            std::io::stdout().lock(),
+        )))
+    } else {
+        music::sink::publisher()?
+    };
+    let result = play(args.source, sink.as_mut());
+    let finished = sink.finish();
+    match result {
+        // A closed pipe (`| head`) ends the listing, it is not a failure.
+        Err(e) if is_broken_pipe(&e) => Ok(()),
+        Err(e) => Err(e),
+        Ok(()) => match finished {
+            Err(music::SinkError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+            other => Ok(other?),
+        },
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    matches!(e.downcast_ref::<music::SinkError>(),
+        Some(music::SinkError::Io(io)) if io.kind() == std::io::ErrorKind::BrokenPipe)
+}
+
+fn play(source: NotesSource, sink: &mut dyn NoteSink) -> Result<()> {
+    let mut send = |n: music::Note| sink.send(&n);
+    match source {
+        NotesSource::Midi { file, track } => {
+            for n in music::midi::load_midi(&file, track)? {
+                send(n)?;
+            }
+        }
+        NotesSource::Score { file } => {
+            for n in music::score::load_score(&file)? {
+                send(n)?;
+            }
+        }
+        NotesSource::Audio(a) => {
+            let params = music::audio::AnalysisParams {
+                window: a.window,
+                hop: a.hop,
+                fmin: a.fmin,
+                fmax: a.fmax,
+                threshold: a.threshold,
+                silence_db: a.silence_db,
+                ..Default::default()
+            };
+            if a.file.as_os_str() == "-" {
+                let mut tracker = music::audio::PitchTracker::new(params, a.rate)?;
+                music::audio::track_pcm_stream(
+                    std::io::stdin().lock(),
+                    "standard input",
+                    &mut tracker,
+                    &mut send,
+                )??;
+            } else {
+                let (samples, rate) = music::audio::read_wav(&a.file)?;
+                let mut tracker = music::audio::PitchTracker::new(params, rate)?;
+                tracker.push(&samples, &mut send)?;
+            }
+        }
     }
     Ok(())
 }
