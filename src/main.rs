@@ -114,8 +114,9 @@ fn simulate(args: SimulateArgs) -> Result<()> {
 /// the fountain following the melody.
 #[derive(Default)]
 struct JetLog {
-    /// (start time, pitch or -1, pump speed at the end, highest particle) per note.
-    rows: Vec<(f64, f32, f32, f32)>,
+    /// Per note: start time, pitch (-1: rest), pump speed at its end, and per step the
+    /// highest particle above the faucet (within 0.5 m of its axis).
+    rows: Vec<(f64, f32, f32, Vec<f32>)>,
     /// The note of the last step (`Some(None)`: silence).
     note: Option<Option<music::Note>>,
 }
@@ -125,35 +126,42 @@ impl JetLog {
         let note = c.note_at(world.time()).copied();
         if self.note != Some(note) {
             let pitch = note.map_or(-1.0, |n| n.pitch);
-            self.rows.push((world.time(), pitch, 0.0, f32::MIN));
+            self.rows.push((world.time(), pitch, 0.0, Vec::new()));
             self.note = Some(note);
         }
         self.record(world, c.speed());
     }
 
+    /// Measures the state before the step about to run (after the last one, at the end).
     fn record(&mut self, world: &World, speed: f32) {
+        let [cx, cy] = world.params().faucet_center();
         let top = world
             .particles()
             .pos
             .iter()
-            .map(|p| p.z)
+            .filter(|x| (x.x - cx).hypot(x.y - cy) < 0.5)
+            .map(|x| x.z)
             .fold(f32::MIN, f32::max);
         if let Some(r) = self.rows.last_mut() {
             r.2 = speed;
-            r.3 = r.3.max(top);
+            r.3.push(top);
         }
     }
 
     fn print(mut self, world: &World) {
         let speed = world.pump().speed;
         self.record(world, speed);
-        eprintln!("  time s | pitch | pump m/s | jet top m");
-        for (t, p, s, top) in &self.rows {
+        eprintln!(
+            "  time s | pitch | pump m/s | jet top m | rising top m   (second half of each note)"
+        );
+        for (t, p, s, tops) in &self.rows {
             let pitch = if *p < 0.0 {
                 "rest".to_string()
             } else {
                 format!("{p:.1}")
             };
+            let half = &tops[tops.len() / 2..];
+            let top = half.iter().copied().fold(f32::MIN, f32::max);
             eprintln!("{t:>8.3} | {pitch:>5} | {s:>8.2} | {top:>9.2}");
         }
     }
