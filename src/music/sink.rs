@@ -3,6 +3,7 @@
 //! (iceoryx2) in real time.
 
 use std::io::Write;
+use std::time::{Duration, Instant};
 
 use super::Note;
 
@@ -55,7 +56,74 @@ impl<W: Write> NoteSink for JsonLines<W> {
     }
 }
 
-/// Opens the real-time publisher. Not built yet: always [`SinkError::Unavailable`], so
+/// Wall time for pacing, injected so a test can drive [`Paced`] without sleeping.
+pub trait WallClock {
+    /// Time since some fixed origin.
+    fn now(&self) -> Duration;
+    /// Waits for `d`.
+    fn sleep(&self, d: Duration);
+}
+
+/// The process's monotonic clock and `std::thread::sleep`.
+#[derive(Clone, Copy, Debug)]
+pub struct SystemClock(Instant);
+
+impl Default for SystemClock {
+    fn default() -> Self {
+        Self(Instant::now())
+    }
+}
+
+impl WallClock for SystemClock {
+    fn now(&self) -> Duration {
+        self.0.elapsed()
+    }
+    fn sleep(&self, d: Duration) {
+        std::thread::sleep(d);
+    }
+}
+
+/// Real-time playback: holds each note until its `time` (counted from the first note's,
+/// on `clock`), then hands it to `inner`. A note already due (a live source, or a slow
+/// sink) goes at once; lateness is never made up by skipping notes.
+pub struct Paced<S, C> {
+    inner: S,
+    clock: C,
+    /// Wall time and note time of the first note.
+    origin: Option<(Duration, f64)>,
+}
+
+impl<S: NoteSink, C: WallClock> Paced<S, C> {
+    /// Paces `inner` by `clock`.
+    pub fn new(inner: S, clock: C) -> Self {
+        Self {
+            inner,
+            clock,
+            origin: None,
+        }
+    }
+}
+
+impl<S: NoteSink, C: WallClock> NoteSink for Paced<S, C> {
+    fn send(&mut self, note: &Note) -> Result<(), SinkError> {
+        let (wall0, t0) = *self.origin.get_or_insert((self.clock.now(), note.time));
+        let offset =
+            Duration::try_from_secs_f64((note.time - t0).max(0.0)).unwrap_or(Duration::MAX);
+        let due = wall0.saturating_add(offset);
+        let now = self.clock.now();
+        if due > now {
+            self.clock.sleep(due - now);
+        }
+        self.inner.send(note)
+    }
+
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.inner.finish()
+    }
+}
+
+/// Opens the real-time publisher (to be: [`Paced`] over the ROS 2 and iceoryx2 note
+/// publishers). Not built yet: always [`SinkError::Unavailable`], so
 /// no one mistakes a silent run for a published one.
 pub fn publisher() -> Result<Box<dyn NoteSink>, SinkError> {
     Err(SinkError::Unavailable)
@@ -84,6 +152,59 @@ mod tests {
             "{\"time\":1.5,\"pitch\":60.0,\"loudness\":0.5,\"duration\":0.25}\n\
              {\"time\":2.0,\"pitch\":-1.0,\"loudness\":0.0,\"duration\":0.0}\n"
         );
+    }
+
+    /// A clock that only moves when slept on.
+    #[derive(Default)]
+    struct Mock(std::cell::Cell<Duration>, std::cell::RefCell<Vec<Duration>>);
+
+    impl WallClock for &Mock {
+        fn now(&self) -> Duration {
+            self.0.get()
+        }
+        fn sleep(&self, d: Duration) {
+            self.1.borrow_mut().push(d);
+            self.0.set(self.0.get() + d);
+        }
+    }
+
+    struct Log<'a>(&'a Mock, Vec<(f64, Duration)>);
+
+    impl NoteSink for Log<'_> {
+        fn send(&mut self, note: &Note) -> Result<(), SinkError> {
+            self.1.push((note.time, self.0.now()));
+            Ok(())
+        }
+        fn finish(&mut self) -> Result<(), SinkError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn paced_playback_sends_each_note_at_its_time_from_the_first() {
+        let clock = Mock::default();
+        clock.0.set(Duration::from_secs(100));
+        let mut p = Paced::new(Log(&clock, Vec::new()), &clock);
+        for t in [2.0, 2.0, 2.5, 4.0] {
+            p.send(&Note::rest(t, 0.0)).unwrap();
+        }
+        // a slow sink: the clock jumps past the next note's time, which then goes at once
+        clock.0.set(Duration::from_secs(103));
+        p.send(&Note::rest(4.5, 0.0)).unwrap();
+        p.send(&Note::rest(5.5, 0.0)).unwrap();
+        let s = |x: f64| Duration::from_secs_f64(x);
+        assert_eq!(
+            p.inner.1,
+            vec![
+                (2.0, s(100.0)),
+                (2.0, s(100.0)),
+                (2.5, s(100.5)),
+                (4.0, s(102.0)),
+                (4.5, s(103.0)),
+                (5.5, s(103.5)),
+            ]
+        );
+        assert_eq!(*clock.1.borrow(), vec![s(0.5), s(1.5), s(0.5)]);
     }
 
     #[test]
