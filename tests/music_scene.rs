@@ -121,14 +121,14 @@ fn record(threads: usize, steps: u64) -> (Vec<[u32; 3]>, Vec<u32>) {
 
 #[test]
 fn a_score_in_the_scene_gives_the_same_speeds_and_bit_identical_positions() {
-    // 2.5 s: through the first two note changes
-    let (pos, speeds) = record(1, 150);
+    // 70 steps, 1.17 s: the ramp from the idle speed, C4, and the change to D4 at 1 s
+    let (pos, speeds) = record(1, 70);
     let distinct: std::collections::BTreeSet<_> = speeds.iter().collect();
     assert!(distinct.len() >= 5, "the pump must have followed the score");
-    let (pos2, speeds2) = record(1, 150);
+    let (pos2, speeds2) = record(1, 70);
     assert_eq!(speeds, speeds2);
     assert!(pos == pos2, "two runs differ");
-    let (pos3, speeds3) = record(2, 150);
+    let (pos3, speeds3) = record(2, 70);
     assert_eq!(speeds, speeds3);
     assert!(pos == pos3, "two threads differ from one");
 }

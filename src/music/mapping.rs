@@ -148,11 +148,12 @@ impl MusicParams {
                 invalid(&format!("notes[{i}].{f}"), v, &e.to_string())
             })?;
             if n.time < last {
-                return Err(invalid(
-                    &format!("notes[{i}].time"),
-                    n.time,
-                    &format!("at least the previous note's time ({last} s): notes in order"),
-                ));
+                let allowed = if i == 0 {
+                    "at least 0 s (from the start of the piece)".to_string()
+                } else {
+                    format!("at least the previous note's time ({last} s): notes in order")
+                };
+                return Err(invalid(&format!("notes[{i}].time"), n.time, &allowed));
             }
             last = n.time;
         }
@@ -412,6 +413,16 @@ mod tests {
                     ..Default::default()
                 },
                 "music.notes[1].time",
+            ),
+            (
+                MusicParams {
+                    notes: vec![Note {
+                        time: -1.0,
+                        ..n(60.0, 1.0)
+                    }],
+                    ..Default::default()
+                },
+                "music.notes[0].time",
             ),
             (
                 MusicParams {
