@@ -297,6 +297,20 @@ fn speech_gives_human_pitches_and_its_pauses_give_rests() {
             assert!((60.0..=500.0).contains(&hz), "{hz:.1} Hz at {} s", n.time);
         }
     }
+    // espeak-ng's own pause at the full stop: a run of rests of at least 0.25 s between
+    // voiced windows of the first sentence
+    let first: Vec<&Note> = notes.iter().filter(|n| n.time + 0.04 <= speech_s).collect();
+    let voiced_at: Vec<usize> = (0..first.len()).filter(|&i| !first[i].is_rest()).collect();
+    let (v0, v1) = (voiced_at[0], *voiced_at.last().unwrap());
+    let longest_inner_pause = first[v0..=v1]
+        .split(|n| !n.is_rest())
+        .map(|run| run.len())
+        .max()
+        .unwrap();
+    assert!(
+        longest_inner_pause >= 25,
+        "the sentence's pause gave only {longest_inner_pause} rests in a row"
+    );
     let rests = notes.len() - voiced;
     assert!(
         voiced * 5 > notes.len(),
