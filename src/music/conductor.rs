@@ -1,6 +1,6 @@
 //! The conductor: plays a scene's score into the pump, one step at a time.
 
-use super::{Mapping, Note, Slew};
+use super::{Mapping, Note, NoteRejected, Slew, validate_note};
 use crate::sim::{Pump, SceneParams};
 
 /// The note sounding at time `t` in a score sorted by time: the last note that started
@@ -24,6 +24,8 @@ pub struct Conductor {
     slew: Slew,
     jitter: f32,
     dt: f32,
+    /// Time of the last `advance`, s.
+    now: f64,
 }
 
 impl Conductor {
@@ -36,22 +38,27 @@ impl Conductor {
             mapping,
             jitter,
             dt,
+            now: f64::NEG_INFINITY,
         }
     }
 
     /// The conductor of a scene's score, or `None` when the scene has no notes (a MIDI
     /// path must have been loaded into `music.notes` by the scene loader).
     pub fn from_scene(scene: &SceneParams) -> Option<Self> {
+        (!scene.music.notes.is_empty()).then(|| Self::for_scene(scene))
+    }
+
+    /// A conductor with the scene's mapping, slew rate, jitter and step, and its score
+    /// (possibly empty: then [`push`](Self::push) live notes into it).
+    pub fn for_scene(scene: &SceneParams) -> Self {
         let m = &scene.music;
-        (!m.notes.is_empty()).then(|| {
-            Self::new(
-                m.notes.clone(),
-                m.mapping(),
-                m.slew_rate,
-                scene.fountain.jitter,
-                scene.time.dt,
-            )
-        })
+        Self::new(
+            m.notes.clone(),
+            m.mapping(),
+            m.slew_rate,
+            scene.fountain.jitter,
+            scene.time.dt,
+        )
     }
 
     /// The score.
@@ -64,9 +71,24 @@ impl Conductor {
         note_at(&self.notes, t)
     }
 
+    /// Adds a note from a live source (the node's note inputs), with `time` on the
+    /// simulation clock (e.g. the time it arrived). It is checked by [`validate_note`]
+    /// first; a rejected note changes nothing. Notes stay in order of time; the ones
+    /// that can no longer sound (superseded before the last [`advance`](Self::advance))
+    /// are dropped, so a long live session does not grow the score.
+    pub fn push(&mut self, note: Note) -> Result<(), NoteRejected> {
+        validate_note(&note)?;
+        let sounding = self.notes.partition_point(|n| n.time <= self.now);
+        self.notes.drain(..sounding.saturating_sub(1));
+        let at = self.notes.partition_point(|n| n.time <= note.time);
+        self.notes.insert(at, note);
+        Ok(())
+    }
+
     /// The pump setting for the step that starts at `t`: the speed moves one step's
     /// worth of slew towards the target of the note sounding at `t`.
     pub fn advance(&mut self, t: f64) -> Pump {
+        self.now = t;
         let target = self.mapping.target(note_at(&self.notes, t));
         Pump {
             speed: self.slew.advance(target, self.dt),
@@ -112,6 +134,30 @@ mod tests {
         assert_eq!(p(2.5), None, "a rest");
         assert_eq!(p(1e9), Some(64.0));
         assert_eq!(note_at(&[], 1.0), None);
+    }
+
+    #[test]
+    fn live_notes_are_checked_kept_in_order_and_pruned() {
+        let mapping = Mapping::default();
+        let mut c = Conductor::new(Vec::new(), mapping, 1e6, 0.0, 0.1);
+        assert_eq!(c.advance(0.0).speed, mapping.idle_speed);
+        c.push(n(0.05, 84.0, 0.0)).unwrap();
+        assert!(c.push(n(0.06, f32::NAN, 0.0)).is_err());
+        assert!(c.push(n(0.06, 130.0, 0.0)).is_err());
+        assert_eq!(c.notes().len(), 1, "rejected notes change nothing");
+        assert_eq!(c.advance(0.1).speed, mapping.speed_high);
+        for k in 2..100 {
+            c.push(n(k as f64 * 0.1, 48.0 + (k % 2) as f32, 0.0))
+                .unwrap();
+            c.advance(k as f64 * 0.1);
+        }
+        assert!(c.notes().len() <= 2, "{} notes kept", c.notes().len());
+        c.push(n(20.0, 60.0, 0.0)).unwrap();
+        c.push(n(15.0, -1.0, 0.0)).unwrap(); // late: sorted into place
+        let times: Vec<f64> = c.notes().iter().map(|n| n.time).collect();
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+        assert_eq!(c.advance(16.0).speed, mapping.idle_speed);
+        assert_eq!(c.advance(20.0).speed, mapping.pitch_speed(60.0));
     }
 
     #[test]
