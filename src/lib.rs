@@ -22,6 +22,7 @@ pub mod bench;
 pub mod config;
 pub mod frame;
 pub mod msgs;
+pub mod music;
 pub mod node;
 pub mod offline;
 pub mod sim;
