@@ -476,15 +476,24 @@ fn a_score_file_plays_as_written() {
 }
 
 #[test]
-fn without_dry_run_publishing_is_refused_clearly() {
+fn publishing_with_a_bad_domain_is_refused_clearly() {
+    // Publishing itself is tested end to end against the node in tests/peers; here the
+    // transport's own error path: a ROS_DOMAIN_ID that is no domain stops it before any
+    // participant starts.
     let d = dir("publish");
     let score = d.join("tune.toml");
     std::fs::write(&score, "[[notes]]\ntime = 0.0\npitch = 60\n").unwrap();
-    let err = failure(&["score", path_str(&score)]);
+    let out = run(
+        Command::new(env!("CARGO_BIN_EXE_fountain"))
+            .env("ROS_DOMAIN_ID", "999")
+            .args(["notes", "score", path_str(&score)]),
+        None,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "published on domain 999: {err}");
+    assert!(!err.contains("panicked"), "{err}");
     assert!(
-        err.contains("not available yet")
-            && err.contains("/fountain/note")
-            && err.contains("--dry-run"),
+        err.contains("ROS_DOMAIN_ID") && err.contains("999"),
         "{err}"
     );
 }

@@ -28,3 +28,10 @@ echo "== tests"
 cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
+
+# The ROS 2 peers (rclpy, fountain_msgs) against the built binaries.
+echo "== peers"
+bash tests/peers/setup_env.sh
+# shellcheck disable=SC1091
+. target/peers-env.sh
+python -m pytest -q -s tests/peers

@@ -1,6 +1,9 @@
-//! Where the notes of `fountain notes` go: printed as JSON lines (`--dry-run`), or, once
-//! the transports exist, published on `/fountain/note` (ROS 2) and `fountain/note`
-//! (iceoryx2) in real time.
+//! Where the notes of `fountain notes` go: printed as JSON lines (`--dry-run`), or
+//! published in real time on `/fountain/note` over ROS 2
+//! ([`Ros2NoteSink`](crate::transport::ros2_notes::Ros2NoteSink) under [`Paced`]).
+//!
+//! Not built yet: the iceoryx2 note publisher (`fountain/note`); the iceoryx2 transport
+//! is being written separately, and [`publisher`] is where it will plug in.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -13,12 +16,15 @@ pub enum SinkError {
     /// Writing to the output failed (e.g. a closed pipe).
     #[error("cannot write notes: {0}")]
     Io(#[from] std::io::Error),
-    /// The transport is not available in this build.
-    #[error(
-        "publishing notes to /fountain/note (ROS 2) and fountain/note (iceoryx2) is not available yet: \
-         the transports are not built; use --dry-run to print the notes as JSON lines"
-    )]
-    Unavailable,
+    /// The transport could not start (e.g. a bad `ROS_DOMAIN_ID`).
+    #[error("cannot start the note publisher: {0}")]
+    Transport(String),
+    /// Publishing a note failed.
+    #[error("cannot publish a note on {0}")]
+    Publish(String),
+    /// A note failed [`validate_note`](super::validate_note) and was not sent.
+    #[error("note {0} (0-based) not sent: {1}")]
+    Rejected(u64, super::NoteRejected),
 }
 
 /// A consumer of notes, in order of time. A publisher paces itself (sleeps until each
@@ -122,11 +128,16 @@ impl<S: NoteSink, C: WallClock> NoteSink for Paced<S, C> {
     }
 }
 
-/// Opens the real-time publisher (to be: [`Paced`] over the ROS 2 and iceoryx2 note
-/// publishers). Not built yet: always [`SinkError::Unavailable`], so
-/// no one mistakes a silent run for a published one.
+/// Opens the real-time publisher: [`Paced`] over the ROS 2 note publisher on the default
+/// node's note topic (`/fountain/note`, `ROS_DOMAIN_ID`, 127.0.0.1 only), after waiting up
+/// to [`DEFAULT_MATCH_WAIT`](crate::transport::ros2_notes::DEFAULT_MATCH_WAIT) for the
+/// node to subscribe. The iceoryx2 note publisher is not built yet (see the module doc).
 pub fn publisher() -> Result<Box<dyn NoteSink>, SinkError> {
-    Err(SinkError::Unavailable)
+    use crate::transport::ros2_notes::{DEFAULT_MATCH_WAIT, Ros2NoteSink};
+    let config = crate::config::NodeConfig::default();
+    let ros2 = Ros2NoteSink::create(&config, DEFAULT_MATCH_WAIT)
+        .map_err(|e| SinkError::Transport(e.to_string()))?;
+    Ok(Box::new(Paced::new(ros2, SystemClock::default())))
 }
 
 #[cfg(test)]
@@ -205,14 +216,5 @@ mod tests {
             ]
         );
         assert_eq!(*clock.1.borrow(), vec![s(0.5), s(1.5), s(0.5)]);
-    }
-
-    #[test]
-    fn publishing_says_it_is_not_available() {
-        let e = publisher().err().unwrap().to_string();
-        assert!(
-            e.contains("/fountain/note") && e.contains("--dry-run"),
-            "{e}"
-        );
     }
 }

@@ -2,12 +2,8 @@
 //! iceoryx2 and MCAP replay later): a raw command in, a validated [`Input`] or a
 //! [`Rejection`] with its reason out. Nothing reaches the world without passing here.
 
-use crate::sim::params::{MAX_PUMP_SPEED, check_iterations, check_pump};
+use crate::sim::params::{check_iterations, check_pump};
 
-/// Highest MIDI note number a note may carry.
-pub const MAX_PITCH: f32 = 127.0;
-/// Longest note, s.
-pub const MAX_NOTE_DURATION: f32 = 3600.0;
 /// Fastest points publish rate a parameter may ask for, Hz.
 pub const MAX_PUBLISH_RATE: f64 = 1000.0;
 
@@ -80,29 +76,22 @@ pub fn validate_pump(source: &str, mode: u32, speed: f32, jitter: f32) -> Result
     }
 }
 
-/// Validates a note: pitch finite and `≤ 127` (negative = rest), loudness in `0..=1`,
-/// duration in `0..=3600 s`.
+/// Validates a note by [`music::validate_note`](crate::music::validate_note), the one
+/// check every note source goes through: pitch finite and `≤ 127` (negative = rest),
+/// loudness in `0..=1`, duration finite and `≥ 0`.
 pub fn validate_note(
     source: &str,
     pitch: f32,
     loudness: f32,
     duration: f32,
 ) -> Result<Input, Rejection> {
-    let bad = |what: &str, v: f32, allowed: &str| {
-        Err(Rejection::new(
-            source,
-            format!("{what} = {v} is outside {allowed}"),
-        ))
+    let note = crate::music::Note {
+        time: 0.0,
+        pitch,
+        loudness,
+        duration,
     };
-    if !pitch.is_finite() || pitch > MAX_PITCH {
-        return bad("pitch", pitch, "0..=127 (or < 0 for a rest)");
-    }
-    if !(loudness.is_finite() && (0.0..=1.0).contains(&loudness)) {
-        return bad("loudness", loudness, "0..=1");
-    }
-    if !(duration.is_finite() && (0.0..=MAX_NOTE_DURATION).contains(&duration)) {
-        return bad("duration", duration, "0..=3600 s");
-    }
+    crate::music::validate_note(&note).map_err(|e| Rejection::new(source, e))?;
     Ok(Input::Note {
         pitch: (pitch >= 0.0).then_some(pitch),
         loudness,
@@ -128,16 +117,6 @@ pub fn validate_publish_rate(source: &str, hz: f64) -> Result<Input, Rejection> 
             format!("publish rate {hz} Hz is outside 0..={MAX_PUBLISH_RATE}"),
         ))
     }
-}
-
-/// The pitch → pump speed rule until the music module's mapping replaces it: one octave
-/// up doubles the jet's kinetic energy (speed × √2), middle C (60) gives the scene's
-/// base speed, and loudness scales it between half (silent) and full (1). Monotone in
-/// pitch, clamped to the pump's range.
-pub fn pitch_to_speed(pitch: f32, loudness: f32, base_speed: f32) -> f32 {
-    let octaves = (pitch - 60.0) / 12.0;
-    let speed = base_speed * 2f32.powf(octaves * 0.5) * (0.5 + 0.5 * loudness);
-    speed.clamp(0.0, MAX_PUMP_SPEED)
 }
 
 #[cfg(test)]
@@ -171,16 +150,5 @@ mod tests {
             validate_note("t", -1.0, 1.0, 0.0),
             Ok(Input::Note { pitch: None, .. })
         ));
-    }
-
-    #[test]
-    fn higher_pitch_is_a_faster_jet() {
-        let mut last = -1.0;
-        for p in 0..=127 {
-            let s = pitch_to_speed(p as f32, 1.0, 10.0);
-            assert!(s > last, "pitch {p}: {s} <= {last}");
-            last = s;
-        }
-        assert_eq!(pitch_to_speed(60.0, 1.0, 10.0), 10.0);
     }
 }

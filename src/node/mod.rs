@@ -17,6 +17,7 @@ pub use inputs::{Input, Rejection};
 
 use crate::config::node::PacingConfig;
 use crate::frame::Frame;
+use crate::music::{self, Conductor};
 use crate::sim::{Pump, World};
 
 /// Wall time for the loop: pacing, step timing and idle waits. Tests inject a mock.
@@ -192,18 +193,19 @@ pub struct Node<C: NodeClock> {
     /// Wall time of the end of the last step, for the real-time factor.
     last_step_end: Option<Duration>,
     last_warning: Option<Duration>,
-    /// When a note with a duration ends, simulated s.
-    note_ends: Option<f64>,
-    scene_pump: Pump,
+    /// The music: the scene's score plus live notes, played into the pump before each
+    /// step while the pump mode is `Music` and `music_on` holds.
+    conductor: Conductor,
+    /// Whether the music drives the pump: the scene has a score, or a live note came.
+    /// Until then a scene without a score keeps its own pump setting.
+    music_on: bool,
 }
 
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
     pub fn new(world: World, clock: C, options: NodeOptions) -> Self {
-        let scene_pump = Pump {
-            speed: world.params().fountain.speed,
-            jitter: world.params().fountain.jitter,
-        };
+        let conductor = Conductor::for_scene(world.params());
+        let music_on = !conductor.notes().is_empty();
         let status = Status {
             paused: options.start_paused,
             steps_taken: world.steps_taken(),
@@ -227,8 +229,8 @@ impl<C: NodeClock> Node<C> {
             origin: (Duration::ZERO, 0),
             last_step_end: None,
             last_warning: None,
-            note_ends: None,
-            scene_pump,
+            conductor,
+            music_on,
         }
     }
 
@@ -261,7 +263,6 @@ impl<C: NodeClock> Node<C> {
                 match self.world.set_pump(Pump { speed, jitter }) {
                     Ok(()) => {
                         self.status.pump_mode = PumpMode::Manual;
-                        self.note_ends = None;
                         format!("pump held at {speed} m/s (+{jitter})")
                     }
                     Err(e) => self.count_rejection(Rejection::new("pump", e)),
@@ -276,22 +277,24 @@ impl<C: NodeClock> Node<C> {
                 loudness,
                 duration,
             } => {
-                if self.status.pump_mode == PumpMode::Manual {
-                    return "note ignored: pump is in manual mode".into();
-                }
-                let speed = match pitch {
-                    Some(p) => inputs::pitch_to_speed(p, loudness, self.scene_pump.speed),
-                    None => 0.0,
+                // A live note starts now, on the simulation clock: the conductor plays it
+                // from the next step on. In manual mode it is kept too, so handing the
+                // pump back to the music (MODE_MUSIC) plays whatever note sounds then.
+                let note = music::Note {
+                    time: self.world.time(),
+                    pitch: pitch.unwrap_or(music::REST),
+                    loudness,
+                    duration,
                 };
-                let pump = Pump {
-                    speed,
-                    jitter: self.scene_pump.jitter,
-                };
-                match self.world.set_pump(pump) {
+                match self.conductor.push(note) {
                     Ok(()) => {
-                        self.note_ends =
-                            (duration > 0.0).then(|| self.world.time() + duration as f64);
-                        format!("note {pitch:?}: pump {speed} m/s")
+                        self.music_on = true;
+                        match self.status.pump_mode {
+                            PumpMode::Music => format!("note {pitch:?} at t = {:.3} s", note.time),
+                            PumpMode::Manual => {
+                                format!("note {pitch:?} kept: pump is in manual mode")
+                            }
+                        }
                     }
                     Err(e) => self.count_rejection(Rejection::new("note", e)),
                 }
@@ -316,7 +319,8 @@ impl<C: NodeClock> Node<C> {
             Input::Reset => {
                 self.world.reset();
                 self.status.steps_taken = 0;
-                self.note_ends = None;
+                self.conductor = Conductor::for_scene(self.world.params());
+                self.music_on = !self.conductor.notes().is_empty();
                 self.status.pump_mode = PumpMode::Music;
                 self.frame.capture(&self.world);
                 self.repace();
@@ -389,13 +393,8 @@ impl<C: NodeClock> Node<C> {
     /// Takes one step now, publishes it, and updates timing and the real-time factor.
     pub fn step(&mut self) {
         self.step_once = false;
-        if let Some(end) = self.note_ends
-            && self.world.time() >= end
-        {
-            self.note_ends = None;
-            if self.status.pump_mode == PumpMode::Music {
-                let _ = self.world.set_pump(self.scene_pump);
-            }
+        if self.status.pump_mode == PumpMode::Music && self.music_on {
+            self.play_music();
         }
         let start = self.clock.now();
         self.world.step();
@@ -407,6 +406,20 @@ impl<C: NodeClock> Node<C> {
         self.fan_out();
         let end = self.clock.now();
         self.update_rtf(end);
+    }
+
+    /// Sets the pump the conductor wants for the step that starts now.
+    fn play_music(&mut self) {
+        let pump: Pump = self.conductor.advance(self.world.time());
+        if let Err(e) = self.world.set_pump(pump) {
+            // The mapping is validated with the scene, so this is a bug, not bad input.
+            log::warn!("music: {e}");
+        }
+    }
+
+    /// The conductor (the scene's score and the live notes).
+    pub fn conductor(&self) -> &Conductor {
+        &self.conductor
     }
 
     fn update_rtf(&mut self, end: Duration) {

@@ -188,43 +188,77 @@ fn rejections_are_counted_and_never_reach_the_world() {
     assert_eq!(n.world().pump(), before);
 }
 
+/// Steps until the pump stops moving (the music's slew limit spreads a change over a
+/// few steps), returning the speed it settled at.
+fn settle(n: &mut Node<MockClock>) -> f32 {
+    let mut last = f32::NAN;
+    for _ in 0..100 {
+        n.step();
+        let s = n.world().pump().speed;
+        if s == last {
+            return s;
+        }
+        last = s;
+    }
+    panic!("the pump never settled: {last}");
+}
+
+#[test]
+fn a_scene_without_a_score_keeps_its_pump_until_a_note_comes() {
+    let (mut n, probe, _) = node(NodeOptions::default());
+    let base = n.world().params().fountain.speed;
+    for _ in 0..3 {
+        n.step();
+    }
+    assert_eq!(n.world().pump().speed, base);
+    probe
+        .borrow_mut()
+        .queued
+        .push(inputs::validate_note("t", 84.0, 1.0, 0.0));
+    n.poll_inputs();
+    let mapping = n.world().params().music.mapping();
+    assert_eq!(settle(&mut n), mapping.pitch_speed(84.0));
+}
+
 #[test]
 fn manual_mode_holds_and_music_mode_hands_back_to_notes() {
     let (mut n, probe, _) = node(NodeOptions::default());
+    let mapping = n.world().params().music.mapping();
     let note = |p| inputs::validate_note("t", p, 1.0, 0.0);
     probe.borrow_mut().queued.push(note(72.0));
     n.poll_inputs();
-    let high = n.world().pump().speed;
-    assert!(high > n.world().params().fountain.speed);
+    let high = settle(&mut n);
+    assert_eq!(high, mapping.pitch_speed(72.0));
     probe
         .borrow_mut()
         .queued
         .extend([inputs::validate_pump("t", 1, 3.0, 0.0), note(90.0)]);
     n.poll_inputs();
-    assert_eq!(n.world().pump().speed, 3.0, "manual holds against notes");
+    assert_eq!(settle(&mut n), 3.0, "manual holds against notes");
     probe
         .borrow_mut()
         .queued
         .extend([inputs::validate_pump("t", 0, 0.0, 0.0), note(48.0)]);
     n.poll_inputs();
-    let low = n.world().pump().speed;
+    let low = settle(&mut n);
+    assert_eq!(low, mapping.pitch_speed(48.0));
     assert!(low < high && low != 3.0, "{low}");
-    n.step();
     assert_eq!(probe.borrow().published.last().unwrap().1, low);
 }
 
 #[test]
 fn a_note_with_a_duration_ends() {
     let (mut n, probe, _) = node(NodeOptions::default());
-    let base = n.world().params().fountain.speed;
+    let mapping = n.world().params().music.mapping();
     probe
         .borrow_mut()
         .queued
         .push(inputs::validate_note("t", 84.0, 1.0, 0.05));
     n.poll_inputs();
-    assert!(n.world().pump().speed > base);
-    for _ in 0..5 {
+    n.step();
+    assert!(n.world().pump().speed > mapping.idle_speed);
+    for _ in 0..100 {
         n.step();
     }
-    assert_eq!(n.world().pump().speed, base);
+    assert_eq!(n.world().pump().speed, mapping.idle_speed, "back to idle");
 }

@@ -2,3 +2,4 @@
 //! outside world.
 
 pub mod ros2;
+pub mod ros2_notes;

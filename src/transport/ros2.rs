@@ -90,6 +90,23 @@ pub fn discovery_range(config: &NodeConfig) -> DiscoveryRange {
     }
 }
 
+/// The ROS 2 context every participant of this crate uses (the node's, and the note
+/// publisher of `fountain notes`): domain from [`domain_id`], pinned to 127.0.0.1 unless
+/// [`discovery_range`] widens it. Returns the context, its domain and its range.
+pub fn context(config: &NodeConfig) -> Result<(Context, u16, DiscoveryRange), Ros2Error> {
+    let domain = domain_id(config)?;
+    let mut b = DomainParticipantBuilder::new(domain);
+    let range = discovery_range(config);
+    if range == DiscoveryRange::Localhost {
+        b = b.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    }
+    let dp = b
+        .build()
+        .map_err(|e| Ros2Error::Participant(format!("{e:?}")))?;
+    let context = Context::from_domain_participant(dp).map_err(create_err("the ROS 2 context"))?;
+    Ok((context, domain, range))
+}
+
 /// The ROS 2 adapter; a [`Sink`] of the node.
 pub struct Ros2Sink {
     node: RosNode,
@@ -130,17 +147,7 @@ impl Ros2Sink {
     /// [`discovery_range`]), the node, its publishers, subscriptions, services and
     /// parameters.
     pub fn create(config: &NodeConfig, world: &World) -> Result<Self, Ros2Error> {
-        let domain = domain_id(config)?;
-        let mut b = DomainParticipantBuilder::new(domain);
-        let range = discovery_range(config);
-        if range == DiscoveryRange::Localhost {
-            b = b.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
-        }
-        let dp = b
-            .build()
-            .map_err(|e| Ros2Error::Participant(format!("{e:?}")))?;
-        let context =
-            Context::from_domain_participant(dp).map_err(create_err("the ROS 2 context"))?;
+        let (context, domain, range) = context(config)?;
         let r = &config.ros2;
 
         let (tx, params) = mpsc::channel();
@@ -180,6 +187,10 @@ impl Ros2Sink {
                 what: "the node".into(),
                 message: format!("{e:?}"),
             })?;
+        // Declaring the parameters runs their set action with the initial values; those
+        // are the scene's own settings, not commands (a `pump_speed` one would switch the
+        // pump to manual and silence the music), so they are dropped.
+        while params.try_recv().is_ok() {}
         // Parameter services and graph upkeep run on their own thread, off the sim loop.
         match node.spinner() {
             Ok(spinner) => {
