@@ -102,4 +102,10 @@ pub struct RunArgs {
     /// Override ros2.namespace.
     #[arg(long)]
     pub namespace: Option<String>,
+    /// Turn the iceoryx2 shared-memory adapter off (iox2.enabled = false).
+    #[arg(long)]
+    pub no_iox2: bool,
+    /// Override iox2.prefix (service names `<prefix>/particles`, ...).
+    #[arg(long, value_name = "PREFIX")]
+    pub iox2_prefix: Option<String>,
 }

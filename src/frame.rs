@@ -1,12 +1,15 @@
 //! [`Frame`]: the one thing a step publishes, and the particle layout every sink shares.
 
+use iceoryx2::prelude::ZeroCopySend;
+
 use crate::sim::{StepDiagnostics, World};
 
 /// One particle as published: the layout of a point of `/fountain/points` and of an
 /// element of the `fountain/particles` shared-memory slice (32 bytes, little-endian on
 /// every platform we build for).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("FountainParticle")]
 pub struct Particle {
     /// Position, m.
     pub x: f32,

@@ -61,6 +61,12 @@ fn run(args: RunArgs) -> Result<()> {
     if let Some(ns) = &args.namespace {
         config.ros2.namespace = ns.clone();
     }
+    if args.no_iox2 {
+        config.iox2.enabled = false;
+    }
+    if let Some(p) = &args.iox2_prefix {
+        config.iox2.prefix = p.clone();
+    }
     config
         .validate(std::path::Path::new("(command line)"))
         .context("invalid node settings")?;
@@ -90,8 +96,19 @@ fn run(args: RunArgs) -> Result<()> {
     } else {
         None
     };
+    let iox2 = if config.iox2.enabled {
+        Some(
+            fountain::transport::iox2::Iox2Sink::create(&config, &world)
+                .context("cannot start the iceoryx2 adapter")?,
+        )
+    } else {
+        None
+    };
     let mut node = Node::new(world, SystemClock::default(), options);
     if let Some(sink) = sink {
+        node.add_sink(Box::new(sink));
+    }
+    if let Some(sink) = iox2 {
         node.add_sink(Box::new(sink));
     }
     log::info!(

@@ -16,3 +16,7 @@ echo "== tests"
 cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
+
+echo "== iceoryx2 peers (Python)"
+bash tests/peers/setup_env.sh
+( . target/peers-env.sh && python -m pytest -q tests/peers/test_iox2.py )

@@ -22,6 +22,8 @@ pub struct NodeConfig {
     pub points: PointsConfig,
     /// The ROS 2 adapter.
     pub ros2: Ros2Config,
+    /// The iceoryx2 shared-memory adapter.
+    pub iox2: Iox2Config,
 }
 
 /// How the loop keeps time.
@@ -119,6 +121,38 @@ impl Default for Ros2Config {
     }
 }
 
+/// The iceoryx2 shared-memory adapter's settings (`[iox2]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Iox2Config {
+    /// Start the adapter (default: `true`).
+    pub enabled: bool,
+    /// Prefix of every service name (default: `"fountain"`): `<prefix>/particles`,
+    /// `<prefix>/density`, `<prefix>/frame_ready`, `<prefix>/pump`, `<prefix>/note`.
+    /// Two nodes with different prefixes never see each other's samples.
+    pub prefix: String,
+    /// Most concurrent readers of each output service (default: `8`), `1..=64`.
+    pub max_readers: usize,
+    /// Frames a reader may have queued and not yet taken (default: `2`), `1..=16`. When
+    /// it is full the oldest frame is dropped (safe overflow): a slow reader never blocks
+    /// the node, it sees a gap in `FrameHeader::step`.
+    pub reader_buffer: usize,
+    /// Most concurrent writers of `pump` and `note` (default: `8`), `1..=64`.
+    pub max_writers: usize,
+}
+
+impl Default for Iox2Config {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            prefix: "fountain".into(),
+            max_readers: 8,
+            reader_buffer: 2,
+            max_writers: 8,
+        }
+    }
+}
+
 /// Why a node file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeConfigError {
@@ -207,6 +241,32 @@ impl NodeConfig {
         }
         if r.frame_id.is_empty() {
             return bad("ros2.frame_id", "\"\"".into(), "a non-empty frame name");
+        }
+        let x = &self.iox2;
+        for (key, v, max, allowed) in [
+            ("iox2.max_readers", x.max_readers, 64, "1..=64"),
+            ("iox2.reader_buffer", x.reader_buffer, 16, "1..=16"),
+            ("iox2.max_writers", x.max_writers, 64, "1..=64"),
+        ] {
+            if !(1..=max).contains(&v) {
+                return bad(key, v.to_string(), allowed);
+            }
+        }
+        // iceoryx2 service names become file names: keep them to a portable set.
+        let ok_prefix = !x.prefix.is_empty()
+            && x.prefix.len() <= 200
+            && x.prefix.split('/').all(|part| {
+                !part.is_empty()
+                    && part
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            });
+        if !ok_prefix {
+            return bad(
+                "iox2.prefix",
+                format!("{:?}", x.prefix),
+                "non-empty `/`-separated words of [A-Za-z0-9_-], at most 200 bytes",
+            );
         }
         Ok(())
     }

@@ -1,0 +1,429 @@
+//! The iceoryx2 shared-memory adapter: every frame goes zero-copy to local readers, and
+//! pump commands and notes come back through the node's one validation path
+//! ([`crate::node::inputs`]).
+//!
+//! Services, under the configured prefix `P` (default `fountain`):
+//! - `P/particles`: publish-subscribe, a slice of [`Particle`] (one per particle, id
+//!   order) with a [`FrameHeader`] user header; one sample per step.
+//! - `P/density`: publish-subscribe, one [`Density`] per step.
+//! - `P/frame_ready`: event; notified after both samples of a step are sent, so a
+//!   reader blocks on a WaitSet (or listener) instead of polling.
+//! - `P/pump` ([`PumpCommand`]) and `P/note` ([`Note`]): publish-subscribe inputs.
+//!
+//! A slow reader never blocks the node: the output services use safe overflow, so a
+//! reader whose queue is full loses its oldest frame. `FrameHeader::step` increases by
+//! one per step, so a reader counts lost frames as the gap between consecutive steps
+//! minus one.
+//!
+//! Readers that die (SIGKILL) leave their node's resources behind, including samples
+//! they held; the adapter removes dead nodes' resources when it starts (so a node
+//! restarted after a crash opens its services again) and about once a second after.
+
+use std::mem::MaybeUninit;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::config::NodeConfig;
+use crate::frame::{Frame, Particle};
+use crate::node::{Inbox, Sink, SinkError, Status, inputs};
+use crate::sim::World;
+
+/// Version of the payload layouts below; bumped on any change to them.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// How often the adapter looks for dead nodes to clean up.
+const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
+
+/// User header of every `particles` sample (32 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("FountainFrameHeader")]
+pub struct FrameHeader {
+    /// Index of the step this frame ends, as in `StepDiagnostics::step` (0 for the first
+    /// step; the world has then taken `step + 1` steps).
+    pub step: u64,
+    /// Simulated time at the end of the step, ns.
+    pub sim_time_ns: u64,
+    /// Elements in the slice.
+    pub particle_count: u32,
+    /// [`LAYOUT_VERSION`].
+    pub layout_version: u32,
+    /// Pump speed during the step, m/s.
+    pub pump_speed: f32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+/// One step's diagnostics on `density` (64 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("FountainDensity")]
+pub struct Density {
+    /// Index of the step.
+    pub step: u64,
+    /// Simulated time at the end of the step, ns.
+    pub sim_time_ns: u64,
+    /// Particles in the world.
+    pub particle_count: u32,
+    /// Rest density, kg/m³.
+    pub rest_density: f32,
+    /// Mean density, kg/m³.
+    pub mean_density: f32,
+    /// Highest density, kg/m³.
+    pub max_density: f32,
+    /// Mean relative density error (ρ/ρ₀ − 1).
+    pub mean_error: f32,
+    /// Highest relative density error.
+    pub max_error: f32,
+    /// Constraint iterations per substep.
+    pub solver_iterations: u32,
+    /// Pump speed during the step, m/s.
+    pub pump_speed: f32,
+    /// Wall time the step took, s.
+    pub step_time: f32,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f32,
+    /// Inputs the node refused since start (from any transport).
+    pub rejected_inputs: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+/// A pump command on `pump`: same meaning as `fountain_msgs/PumpCommand`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("FountainPumpCommand")]
+pub struct PumpCommand {
+    /// 0 = MODE_MUSIC (notes drive the pump), 1 = MODE_MANUAL (hold `speed`, `jitter`).
+    pub mode: u32,
+    /// Base speed, m/s.
+    pub speed: f32,
+    /// Random variation, m/s.
+    pub jitter: f32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+/// A note on `note`: same meaning as `fountain_msgs/Note`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("FountainNote")]
+pub struct Note {
+    /// When the note was played, ns (informational).
+    pub stamp_ns: i64,
+    /// MIDI note number `0..=127`; negative = a rest.
+    pub pitch: f32,
+    /// 0..1.
+    pub loudness: f32,
+    /// s; 0 = until the next note.
+    pub duration: f32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+const _: () = {
+    assert!(size_of::<FrameHeader>() == 32);
+    assert!(size_of::<Density>() == 64);
+    assert!(size_of::<PumpCommand>() == 16);
+    assert!(size_of::<Note>() == 24);
+};
+
+/// The adapter could not start.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2: cannot {what}: {detail}")]
+pub struct Iox2Error {
+    /// What failed, e.g. `open service fountain/particles`.
+    pub what: String,
+    /// iceoryx2's description.
+    pub detail: String,
+}
+
+fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> Iox2Error {
+    let what = what.into();
+    move |e| Iox2Error {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Service names under `prefix`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ServiceNames {
+    /// `<prefix>/particles`.
+    pub particles: String,
+    /// `<prefix>/density`.
+    pub density: String,
+    /// `<prefix>/frame_ready`.
+    pub frame_ready: String,
+    /// `<prefix>/pump`.
+    pub pump: String,
+    /// `<prefix>/note`.
+    pub note: String,
+}
+
+impl ServiceNames {
+    /// The names under `prefix`.
+    pub fn new(prefix: &str) -> Self {
+        let n = |s: &str| format!("{prefix}/{s}");
+        Self {
+            particles: n("particles"),
+            density: n("density"),
+            frame_ready: n("frame_ready"),
+            pump: n("pump"),
+            note: n("note"),
+        }
+    }
+}
+
+fn service_name(s: &str) -> Result<ServiceName, Iox2Error> {
+    ServiceName::new(s).map_err(|e| err(format!("use service name {s:?}"))(&e))
+}
+
+/// Removes the stale resources of every dead iceoryx2 node (of any process) this
+/// process may remove. Returns (cleaned, failed).
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
+    let s = node.try_cleanup_dead_nodes();
+    (s.cleanups, s.failed_cleanups)
+}
+
+/// The adapter: a [`Sink`] publishing every frame and reading inputs.
+pub struct Iox2Sink {
+    names: ServiceNames,
+    particles: Publisher<ipc::Service, [Particle], FrameHeader>,
+    density: Publisher<ipc::Service, Density, ()>,
+    frame_ready: Notifier<ipc::Service>,
+    pump: Subscriber<ipc::Service, PumpCommand, ()>,
+    note: Subscriber<ipc::Service, Note, ()>,
+    last_cleanup: Instant,
+    // Last: ports must drop before the node that owns them.
+    node: Node<ipc::Service>,
+}
+
+impl std::fmt::Debug for Iox2Sink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Iox2Sink")
+            .field("names", &self.names)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Iox2Sink {
+    /// Opens (or creates) every service under `config.iox2.prefix`, sized for `world`.
+    pub fn create(config: &NodeConfig, world: &World) -> Result<Self, Iox2Error> {
+        let c = &config.iox2;
+        let names = ServiceNames::new(&c.prefix);
+        // The node's own SIGINT/SIGTERM handling stays with `fountain run`.
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("fountain").map_err(|e| err("name the node")(&e))?)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err("create the node")(&e))?;
+        // A previous run that crashed (or a killed reader) left its node behind; its
+        // publisher would otherwise still count against `max_publishers`.
+        let (cleaned, failed) = cleanup_dead_nodes(&node);
+        if cleaned + failed > 0 {
+            log::info!("iceoryx2: removed {cleaned} dead nodes ({failed} could not be removed)");
+        }
+        let open = |n: &str| format!("open service {n}");
+        let particles = node
+            .service_builder(&service_name(&names.particles)?)
+            .publish_subscribe::<[Particle]>()
+            .user_header::<FrameHeader>()
+            .max_publishers(1)
+            .max_subscribers(c.max_readers)
+            .subscriber_max_buffer_size(c.reader_buffer)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| err(open(&names.particles))(&e))?
+            .publisher_builder()
+            .initial_max_slice_len(world.len().max(1))
+            // A changed particle count (another scene after a reset) loans a bigger
+            // segment instead of failing.
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| err(format!("publish on {}", names.particles))(&e))?;
+        let density = node
+            .service_builder(&service_name(&names.density)?)
+            .publish_subscribe::<Density>()
+            .max_publishers(1)
+            .max_subscribers(c.max_readers)
+            .subscriber_max_buffer_size(c.reader_buffer.max(16))
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| err(open(&names.density))(&e))?
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("publish on {}", names.density))(&e))?;
+        let frame_ready = node
+            .service_builder(&service_name(&names.frame_ready)?)
+            .event()
+            .max_listeners(c.max_readers)
+            .open_or_create()
+            .map_err(|e| err(open(&names.frame_ready))(&e))?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("notify on {}", names.frame_ready))(&e))?;
+        let pump = node
+            .service_builder(&service_name(&names.pump)?)
+            .publish_subscribe::<PumpCommand>()
+            .max_publishers(c.max_writers)
+            .subscriber_max_buffer_size(16)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| err(open(&names.pump))(&e))?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err(format!("subscribe to {}", names.pump))(&e))?;
+        let note = node
+            .service_builder(&service_name(&names.note)?)
+            .publish_subscribe::<Note>()
+            .max_publishers(c.max_writers)
+            .subscriber_max_buffer_size(16)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| err(open(&names.note))(&e))?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err(format!("subscribe to {}", names.note))(&e))?;
+        log::info!("iceoryx2: publishing on {}/*", c.prefix);
+        Ok(Self {
+            names,
+            particles,
+            density,
+            frame_ready,
+            pump,
+            note,
+            last_cleanup: Instant::now(),
+            node,
+        })
+    }
+
+    /// The service names in use.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    fn publish_frame(
+        &mut self,
+        frame: &Frame,
+        status: &Status,
+        world: &World,
+    ) -> Result<(), String> {
+        let d = &frame.diagnostics;
+        let n = world.len();
+        let mut sample = self
+            .particles
+            .loan_slice_uninit(n)
+            .map_err(|e| format!("loan {n} particles: {e:?}"))?;
+        *sample.user_header_mut() = FrameHeader {
+            step: d.step,
+            sim_time_ns: frame.sim_time_ns(),
+            particle_count: n as u32,
+            layout_version: LAYOUT_VERSION,
+            pump_speed: d.pump_speed,
+            reserved: 0,
+        };
+        let slots: &mut [MaybeUninit<Particle>] = sample.payload_mut();
+        // SAFETY: `Particle` is plain old data with no drop glue and `write_particles`
+        // assigns every element of the slice without reading it (it asserts the length),
+        // so after the call every element is initialised. This is the one write of the
+        // frame: straight into shared memory, no staging buffer.
+        let out = unsafe { &mut *(slots as *mut [MaybeUninit<Particle>] as *mut [Particle]) };
+        world.write_particles(out);
+        // SAFETY: initialised just above.
+        let sample = unsafe { sample.assume_init() };
+        sample
+            .send()
+            .map_err(|e| format!("send particles: {e:?}"))?;
+        let density = Density {
+            step: d.step,
+            sim_time_ns: frame.sim_time_ns(),
+            particle_count: d.particles,
+            rest_density: d.rest_density,
+            mean_density: d.mean_density,
+            max_density: d.max_density,
+            mean_error: d.mean_error,
+            max_error: d.max_error,
+            solver_iterations: d.iterations,
+            pump_speed: d.pump_speed,
+            step_time: d.step_time.as_secs_f32(),
+            real_time_factor: status.real_time_factor,
+            rejected_inputs: status.rejected_inputs,
+            reserved: 0,
+        };
+        self.density
+            .send_copy(density)
+            .map_err(|e| format!("send density: {e:?}"))?;
+        self.frame_ready
+            .notify()
+            .map_err(|e| format!("notify: {e:?}"))?;
+        Ok(())
+    }
+}
+
+impl Sink for Iox2Sink {
+    fn name(&self) -> &'static str {
+        "iox2"
+    }
+
+    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+        if self.last_cleanup.elapsed() >= CLEANUP_PERIOD {
+            self.last_cleanup = Instant::now();
+            let (cleaned, failed) = cleanup_dead_nodes(&self.node);
+            if cleaned > 0 {
+                log::info!("iceoryx2: removed {cleaned} dead nodes ({failed} failed)");
+            }
+        }
+        self.publish_frame(frame, status, world)
+            .map_err(|message| SinkError {
+                sink: "iox2",
+                message,
+            })
+    }
+
+    fn poll(&mut self, inbox: &mut Inbox, _status: &Status) {
+        loop {
+            match self.pump.receive() {
+                Ok(Some(s)) => {
+                    let p = *s.payload();
+                    inbox.offer(inputs::validate_pump(
+                        &self.names.pump,
+                        p.mode,
+                        p.speed,
+                        p.jitter,
+                    ));
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    log::warn!("iceoryx2: receive on {}: {e:?}", self.names.pump);
+                    break;
+                }
+            }
+        }
+        loop {
+            match self.note.receive() {
+                Ok(Some(s)) => {
+                    let n = *s.payload();
+                    inbox.offer(inputs::validate_note(
+                        &self.names.note,
+                        n.pitch,
+                        n.loudness,
+                        n.duration,
+                    ));
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    log::warn!("iceoryx2: receive on {}: {e:?}", self.names.note);
+                    break;
+                }
+            }
+        }
+    }
+}

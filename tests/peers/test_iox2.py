@@ -1,0 +1,234 @@
+"""The fountain node's iceoryx2 services seen from Python processes (run by tests/run.sh
+after `cargo build`): frames match `fountain simulate`, inputs go through the node's
+validation, a reader killed mid-read hurts nobody, nodes with different prefixes never
+mix. Every test uses its own service prefix; every process is stopped by pid."""
+
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import iceoryx2 as iox2
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+import iox2_peer as peer  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+FOUNTAIN = ROOT / "target" / "debug" / "fountain"
+SCENE = ROOT / "config" / "small.toml"
+PEER = Path(__file__).parent / "iox2_peer.py"
+DT_NS = round(0.016666667 * 1e9)
+
+
+def stop(proc, timeout=10.0):
+    """Stops a process by pid: SIGTERM, then SIGKILL after `timeout`."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout)
+
+
+@pytest.fixture
+def procs():
+    """Processes started by a test; all stopped afterwards, even when it fails."""
+    started = []
+    yield started
+    for p in reversed(started):
+        stop(p)
+
+
+@pytest.fixture
+def node_config(tmp_path):
+    """ROS 2 off: these tests are about shared memory only."""
+    path = tmp_path / "node.toml"
+    path.write_text("[ros2]\nenabled = false\n")
+    return path
+
+
+def prefix():
+    return f"fountain_test_{os.getpid()}_{uuid.uuid4().hex[:8]}"
+
+
+def start_node(procs, node_config, prefix, *extra, scene=SCENE, fast=False):
+    args = [
+        str(FOUNTAIN),
+        "run",
+        "--scene",
+        str(scene),
+        "--node-config",
+        str(node_config),
+        "--iox2-prefix",
+        prefix,
+    ]
+    if fast:
+        args.append("--as-fast-as-possible")
+    p = subprocess.Popen(args + list(extra), stdout=subprocess.DEVNULL)
+    procs.append(p)
+    return p
+
+
+def start_reader(procs, prefix, frames, *extra):
+    p = subprocess.Popen(
+        [sys.executable, str(PEER), "read", prefix, str(frames), *extra],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    procs.append(p)
+    return p
+
+
+def simulate_positions(tmp_path, steps):
+    out = tmp_path / f"sim_{steps}.bin"
+    subprocess.run(
+        [
+            str(FOUNTAIN),
+            "simulate",
+            "--scene",
+            str(SCENE),
+            "--steps",
+            str(steps),
+            "-q",
+            "--positions",
+            str(out),
+        ],
+        check=True,
+        timeout=120,
+    )
+    data = out.read_bytes()
+    return list(struct.iter_unpack("<3f", data))
+
+
+def wait_density(reader, predicate, timeout=20.0):
+    """The first Density for which `predicate` holds; fails after `timeout`."""
+    deadline = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < deadline:
+        reader.next_sample(timeout=max(0.1, deadline - time.monotonic()))
+        for d in reader.densities():
+            last = d
+            if predicate(d):
+                return d
+    raise AssertionError(
+        f"no density matched; last: pump {last and last.pump_speed}, "
+        f"rejected {last and last.rejected_inputs}"
+    )
+
+
+def test_frames_match_simulate(procs, node_config, tmp_path):
+    p = prefix()
+    node = start_node(procs, node_config, p)
+    reader = peer.Reader(p)
+    header, particles = reader.next_frame()
+    assert header.layout_version == 1
+    last = header.step
+    for _ in range(10):
+        h, particles = reader.next_frame()
+        assert h.step > last, "steps go forward"
+        assert h.particle_count == header.particle_count == len(particles)
+        assert h.sim_time_ns == pytest.approx((h.step + 1) * DT_NS, abs=h.step + 2)
+        last, header = h.step, h
+    assert node.poll() is None
+    # `step` is the index of the step taken: the world has taken step + 1 steps.
+    expected = simulate_positions(tmp_path, header.step + 1)
+    assert len(expected) == header.particle_count
+    got = [(q.x, q.y, q.z) for q in particles]
+    # Bit-identical: same scene, seed and no inputs, same frame.
+    assert [struct.pack("<3f", *e) for e in expected] == [
+        struct.pack("<3f", *g) for g in got
+    ]
+
+
+def test_eight_readers_at_once(procs, node_config):
+    p = prefix()
+    start_node(procs, node_config, p)
+    readers = [start_reader(procs, p, 5) for _ in range(8)]
+    for r in readers:
+        out, _ = r.communicate(timeout=60)
+        assert r.returncode == 0
+        lines = [json.loads(x) for x in out.splitlines()]
+        assert len(lines) == 5
+        steps = [x["step"] for x in lines]
+        assert steps == sorted(set(steps))
+        assert all(x["count"] == lines[0]["count"] > 0 for x in lines)
+        assert all(math.isfinite(x["max_z"]) for x in lines)
+
+
+def test_inputs_over_shared_memory_are_validated(procs, node_config):
+    p = prefix()
+    start_node(procs, node_config, p)
+    reader = peer.Reader(p)
+    writer = peer.Writer(p)
+    # Manual pump: the diagnostics follow.
+    writer.send_pump(1, 2.5)
+    d = wait_density(reader, lambda d: d.pump_speed == pytest.approx(2.5))
+    rejected = d.rejected_inputs
+    # Invalid commands and notes: refused, counted, state unchanged.
+    writer.send_pump(1, float("nan"))
+    writer.send_pump(7, 1.0)
+    writer.send_note(200.0)
+    d = wait_density(reader, lambda d: d.rejected_inputs >= rejected + 3)
+    assert d.rejected_inputs == rejected + 3
+    assert d.pump_speed == pytest.approx(2.5)
+    # Back to music: a note an octave above middle C gives base speed × √2.
+    writer.send_pump(0, 0.0)
+    writer.send_note(72.0, loudness=1.0)
+    d = wait_density(
+        reader, lambda d: d.pump_speed == pytest.approx(5.0 * math.sqrt(2), rel=1e-5)
+    )
+    assert d.rejected_inputs == rejected + 3
+
+
+def test_reader_killed_while_holding_a_sample(procs, node_config):
+    p = prefix()
+    node = start_node(procs, node_config, p)
+    holder = start_reader(procs, p, 1, "--hold", "60")
+    first = json.loads(holder.stdout.readline())
+    assert holder.stdout.readline().startswith("HOLDING")
+    holder.send_signal(signal.SIGKILL)
+    holder.wait(10)
+    # The node goes on and cleans up the dead reader's node.
+    time.sleep(2.0)
+    assert node.poll() is None
+    reader = peer.Reader(p)
+    steps = [reader.next_frame()[0].step for _ in range(5)]
+    assert steps[0] > first["step"] and steps == sorted(set(steps))
+    dead = [
+        s._0.id.pid()
+        for s in iox2.Node.list(iox2.ServiceType.Ipc, iox2.config.global_config())
+        if isinstance(s, iox2.NodeState.Dead)
+    ]
+    assert holder.pid not in dead, "the node removed the killed reader's resources"
+
+
+def test_two_nodes_do_not_mix_and_restart_after_a_crash(procs, node_config):
+    p1, p2 = prefix(), prefix()
+    n1 = start_node(procs, node_config, p1)
+    start_node(procs, node_config, p2)
+    r1, r2 = peer.Reader(p1), peer.Reader(p2)
+    w1 = peer.Writer(p1)
+    w1.send_pump(1, 1.25)
+    wait_density(r1, lambda d: d.pump_speed == pytest.approx(1.25))
+    for _ in range(5):
+        h, _ = r2.next_frame()
+        assert h.pump_speed == pytest.approx(5.0), "node 2 never saw node 1's command"
+    for d in r2.densities():
+        assert d.pump_speed == pytest.approx(5.0)
+    # Crash node 1 and start it again on the same names.
+    n1.send_signal(signal.SIGKILL)
+    n1.wait(10)
+    del r1, w1
+    n1 = start_node(procs, node_config, p1)
+    r1 = peer.Reader(p1)
+    h, _ = r1.next_frame(timeout=30)
+    assert n1.poll() is None
+    assert h.pump_speed == pytest.approx(5.0), "a fresh node, at the scene's speed"
