@@ -29,7 +29,7 @@ cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
 
-echo "== ROS 2 peer tests (rclpy)"
+echo "== peer tests (rclpy, iceoryx2, mcap readers)"
 if ! command -v tcpdump >/dev/null 2>&1; then
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tcpdump >/dev/null
 fi

@@ -1,5 +1,6 @@
 //! Thin adapters between the node's [`Frame`](crate::frame::Frame)s and inputs and the
 //! outside world.
 
+pub mod iox2;
 pub mod ros2;
 pub mod ros2_notes;
