@@ -21,6 +21,57 @@ pub enum Command {
     /// Measure the solver's speed.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Republish a recording on ROS 2, or re-simulate it and check it bit for bit.
+    Replay(ReplayArgs),
+    /// Topics, message counts, duration, scene and seed of a recording.
+    Info(InfoArgs),
+}
+
+/// Recording options shared by `run` and `simulate`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// Uncompressed bytes per MCAP chunk (a crash loses at most one chunk).
+    #[arg(long, default_value_t = fountain::transport::mcap::DEFAULT_CHUNK_SIZE)]
+    pub chunk_size: u64,
+    /// Write uncompressed chunks instead of zstd.
+    #[arg(long)]
+    pub no_compression: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Re-simulate from the recorded scene, seed and inputs and compare every frame.
+    #[arg(long)]
+    pub resimulate: bool,
+    /// Playback speed factor (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Start over at the end.
+    #[arg(long = "loop")]
+    pub looping: bool,
+    /// Skip the first S seconds of the recording.
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
+    /// Only these topics (default: every recorded output).
+    #[arg(long, value_delimiter = ',')]
+    pub topics: Vec<String>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Node settings for the ROS 2 publishers (domain, discovery range).
+    #[arg(long, value_name = "FILE")]
+    pub node_config: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Also print the recorded scene text.
+    #[arg(long)]
+    pub scene: bool,
 }
 
 /// Options every command that builds a world shares.
@@ -53,6 +104,14 @@ pub struct SimulateArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Record every step to this MCAP file (simulation-time stamps).
+    #[arg(long, short = 'o', value_name = "FILE.mcap")]
+    pub output: Option<PathBuf>,
+    /// `/fountain/points` rate in the recording, simulated Hz (0 = every step).
+    #[arg(long, default_value_t = 0.0)]
+    pub points_rate: f64,
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -102,4 +161,9 @@ pub struct RunArgs {
     /// Override ros2.namespace.
     #[arg(long)]
     pub namespace: Option<String>,
+    /// Record the run (outputs and applied inputs) to this MCAP file (wall-time stamps).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    #[command(flatten)]
+    pub record_options: RecordArgs,
 }

@@ -144,6 +144,9 @@ pub trait Sink {
     /// Moves whatever inputs arrived into `inbox` (non-blocking). `status` is the state
     /// before these inputs apply.
     fn poll(&mut self, _inbox: &mut Inbox, _status: &Status) {}
+    /// Called with every input just before the node applies it, so a recorder can log
+    /// it at the frame it precedes.
+    fn applied(&mut self, _input: &Input) {}
     /// Flushes and closes; called once when the node stops.
     fn finish(&mut self) -> Result<(), SinkError> {
         Ok(())
@@ -255,6 +258,9 @@ impl<C: NodeClock> Node<C> {
     /// Applies one input directly (as if it came through a sink). Returns what happened
     /// in words.
     pub fn apply(&mut self, input: Input) -> String {
+        for s in &mut self.sinks {
+            s.applied(&input);
+        }
         match input {
             Input::Manual { speed, jitter } => {
                 // Validated already; set_pump re-checks, so the state cannot see a bad value.

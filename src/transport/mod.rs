@@ -1,4 +1,5 @@
 //! Thin adapters between the node's [`Frame`](crate::frame::Frame)s and inputs and the
 //! outside world.
 
+pub mod mcap;
 pub mod ros2;

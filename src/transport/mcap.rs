@@ -1,0 +1,1006 @@
+//! Recording to MCAP the way `ros2 bag record -s mcap` does (profile `ros2`, schema
+//! encoding `ros2msg` with the full concatenated definition, message encoding `cdr`,
+//! `offered_qos_profiles` on every channel), plus what exact re-simulation needs: every
+//! applied input on `/fountain/inputs` (a `std_msgs/msg/String` line per input) and the
+//! scene text, seed and version in the `fountain` metadata record.
+//!
+//! Every message's MCAP `sequence` is the index of the frame it belongs to (frames
+//! published since the recording started; inputs carry the index of the frame they come
+//! before), so a re-simulation can line frames up even across a reset.
+//!
+//! Crash safety: chunks are written straight to the file (the writer seeks back to fill in
+//! a chunk's lengths when it closes, which flushes the buffer), so a SIGKILL loses only the
+//! chunk being written; [`Recording::open`] reads such a file by scanning and stops at the
+//! torn record.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::frame::Frame;
+use crate::msgs::Schema;
+use crate::msgs::{
+    self, Clock, DensityDiagnostics, DiagnosticArray, Header, MarkerArray, PointCloud2, RosMessage,
+    Time,
+};
+use crate::node::{Input, Sink, SinkError, Status};
+use crate::sim::World;
+use crate::transport::ros2::{density_message, diagnostics_message, markers_message, point_cloud};
+
+/// Default chunk size, bytes (uncompressed): about one 96k-particle cloud, so a crash
+/// loses about one cloud.
+pub const DEFAULT_CHUNK_SIZE: u64 = 4 << 20;
+/// The metadata record that holds the scene, seed and version.
+pub const METADATA_NAME: &str = "fountain";
+/// The topic the applied inputs go to.
+pub const INPUTS_TOPIC: &str = "/fountain/inputs";
+
+/// `std_msgs/msg/String`: one applied input in words (see [`input_to_text`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct InputLine {
+    /// The input, e.g. `manual speed=1.5 jitter=0.1`.
+    pub data: String,
+}
+
+impl RosMessage for InputLine {
+    const PACKAGE: &'static str = "std_msgs";
+    const NAME: &'static str = "String";
+}
+impl Schema for InputLine {
+    const TEXT: &'static str = "string data\n";
+}
+
+/// Which clock stamps the messages' log and publish times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimeBase {
+    /// Simulation time (offline runs): a frame's stamp.
+    Simulation,
+    /// Wall time (live runs): nanoseconds since the Unix epoch when written.
+    Wall,
+}
+
+/// What a recording writes, and how.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecorderOptions {
+    /// Uncompressed bytes per chunk (default [`DEFAULT_CHUNK_SIZE`]).
+    pub chunk_size: u64,
+    /// zstd-compress chunks (default `true`).
+    pub compress: bool,
+    /// Topic prefix of the node's own topics (default `/fountain`).
+    pub topic_prefix: String,
+    /// Prefix of `/diagnostics` and `/clock` (default empty: the root namespace).
+    pub root_prefix: String,
+    /// `frame_id` of every header (default `map`).
+    pub frame_id: String,
+    /// Keep every n-th particle in `/fountain/points` (default 1).
+    pub decimation: usize,
+    /// `/diagnostics` rate, simulated Hz (default 1).
+    pub diagnostics_rate_hz: f64,
+    /// `/fountain/markers` rate, simulated Hz (default 1).
+    pub markers_rate_hz: f64,
+    /// Log-time clock (default simulation time).
+    pub time_base: TimeBase,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        Self {
+            chunk_size: DEFAULT_CHUNK_SIZE,
+            compress: true,
+            topic_prefix: "/fountain".into(),
+            root_prefix: String::new(),
+            frame_id: "map".into(),
+            decimation: 1,
+            diagnostics_rate_hz: 1.0,
+            markers_rate_hz: 1.0,
+            time_base: TimeBase::Simulation,
+        }
+    }
+}
+
+/// What makes a recording reproducible.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordingInfo {
+    /// The scene file's text (with the seed overridden below).
+    pub scene_text: String,
+    /// Where the scene came from (for people).
+    pub scene_path: String,
+    /// The seed the world ran with.
+    pub seed: u64,
+}
+
+/// A recording could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be created.
+    #[error("cannot create {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Writing failed (disk full, I/O error).
+    #[error("cannot write {path}: {message}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// An earlier write failed; the recorder refuses to go on.
+    #[error("recording to {path} stopped after an earlier error: {message}")]
+    Stopped {
+        /// The file.
+        path: PathBuf,
+        /// The first error.
+        message: String,
+    },
+    /// A message could not be encoded.
+    #[error("cannot encode a message: {0}")]
+    Encode(#[from] msgs::CdrError),
+}
+
+/// rosbag2's `offered_qos_profiles` for a reliable keep-last publisher.
+fn qos_yaml(depth: usize, transient_local: bool) -> String {
+    let inf = "    sec: 9223372036\n    nsec: 854775807\n";
+    format!(
+        "- history: keep_last\n  depth: {depth}\n  reliability: reliable\n  durability: {}\n  deadline:\n{inf}  lifespan:\n{inf}  liveliness: automatic\n  liveliness_lease_duration:\n{inf}  avoid_ros_namespace_conventions: false\n",
+        if transient_local {
+            "transient_local"
+        } else {
+            "volatile"
+        }
+    )
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Channels {
+    points: u16,
+    density: u16,
+    diagnostics: u16,
+    markers: u16,
+    clock: u16,
+    inputs: u16,
+}
+
+/// Writes a recording; a [`Sink`] of the node. Finishes the file (summary, footer) on
+/// [`finish`](Recorder::finish_file) or on drop; after the first failed write it writes
+/// nothing more and reports the error instead.
+pub struct Recorder {
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    path: PathBuf,
+    options: RecorderOptions,
+    channels: Channels,
+    failed: Option<String>,
+    /// Frames published so far (the next frame's index).
+    frames: u32,
+    last_points: Option<f64>,
+    last_diagnostics: Option<f64>,
+    last_markers: Option<f64>,
+    last_log_time: u64,
+    bytes_in: u64,
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+impl Recorder {
+    /// Creates `path`, writes the header, schemas, channels and the `fountain` metadata, and
+    /// flushes them, so an unwritable path or a full disk fails here.
+    pub fn create(
+        path: impl AsRef<Path>,
+        info: &RecordingInfo,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordError> {
+        let path = path.as_ref().to_path_buf();
+        let file = File::create(&path).map_err(|source| RecordError::Create {
+            path: path.clone(),
+            source,
+        })?;
+        let werr = |e: mcap::McapError| RecordError::Write {
+            path: path.clone(),
+            message: e.to_string(),
+        };
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(format!("fountain {}", env!("CARGO_PKG_VERSION")))
+            .compression(options.compress.then_some(mcap::Compression::Zstd))
+            .chunk_size(Some(options.chunk_size))
+            .create(BufWriter::new(file))
+            .map_err(werr)?;
+        let add = |w: &mut mcap::Writer<_>,
+                   topic: String,
+                   name: String,
+                   def: String,
+                   latched: bool|
+         -> Result<u16, RecordError> {
+            let schema = w
+                .add_schema(&name, "ros2msg", def.as_bytes())
+                .map_err(werr)?;
+            let meta = BTreeMap::from([(
+                "offered_qos_profiles".to_string(),
+                qos_yaml(if latched { 1 } else { 2 }, latched),
+            )]);
+            w.add_channel(schema, &topic, "cdr", &meta).map_err(werr)
+        };
+        fn ty<T: Schema>() -> (String, String) {
+            (msgs::type_name::<T>(), T::definition())
+        }
+        let p = &options.topic_prefix;
+        let r = &options.root_prefix;
+        let ch = |w: &mut mcap::Writer<_>, topic: String, (n, d): (String, String), l| {
+            add(w, topic, n, d, l)
+        };
+        let channels = Channels {
+            points: ch(&mut w, format!("{p}/points"), ty::<PointCloud2>(), false)?,
+            density: ch(
+                &mut w,
+                format!("{p}/density"),
+                ty::<DensityDiagnostics>(),
+                false,
+            )?,
+            diagnostics: ch(
+                &mut w,
+                format!("{r}/diagnostics"),
+                ty::<DiagnosticArray>(),
+                false,
+            )?,
+            markers: ch(&mut w, format!("{p}/markers"), ty::<MarkerArray>(), true)?,
+            clock: ch(&mut w, format!("{r}/clock"), ty::<Clock>(), false)?,
+            inputs: ch(&mut w, format!("{p}/inputs"), ty::<InputLine>(), false)?,
+        };
+        let meta = BTreeMap::from([
+            ("scene".to_string(), info.scene_text.clone()),
+            ("scene_path".to_string(), info.scene_path.clone()),
+            ("seed".to_string(), info.seed.to_string()),
+            (
+                "fountain_version".to_string(),
+                env!("CARGO_PKG_VERSION").to_string(),
+            ),
+            (
+                "time_base".to_string(),
+                match options.time_base {
+                    TimeBase::Simulation => "simulation",
+                    TimeBase::Wall => "wall",
+                }
+                .to_string(),
+            ),
+            ("frame_id".to_string(), options.frame_id.clone()),
+            ("decimation".to_string(), options.decimation.to_string()),
+            ("topic_prefix".to_string(), options.topic_prefix.clone()),
+        ]);
+        w.write_metadata(&mcap::records::Metadata {
+            name: METADATA_NAME.into(),
+            metadata: meta,
+        })
+        .map_err(werr)?;
+        w.flush().map_err(werr)?;
+        Ok(Self {
+            writer: Some(w),
+            path,
+            options,
+            channels,
+            failed: None,
+            frames: 0,
+            last_points: None,
+            last_diagnostics: None,
+            last_markers: None,
+            last_log_time: 0,
+            bytes_in: 0,
+        })
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Uncompressed message bytes written so far.
+    pub fn bytes_written(&self) -> u64 {
+        self.bytes_in
+    }
+
+    /// The first write error, if recording stopped.
+    pub fn failure(&self) -> Option<&str> {
+        self.failed.as_deref()
+    }
+
+    fn log_time(&mut self, stamp_ns: u64) -> u64 {
+        let t = match self.options.time_base {
+            TimeBase::Simulation => stamp_ns,
+            TimeBase::Wall => now_ns(),
+        };
+        self.last_log_time = t;
+        t
+    }
+
+    fn write<M: Serialize>(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        msg: &M,
+    ) -> Result<(), RecordError> {
+        if let Some(m) = &self.failed {
+            return Err(RecordError::Stopped {
+                path: self.path.clone(),
+                message: m.clone(),
+            });
+        }
+        let bytes = msgs::encode(msg)?;
+        let Some(w) = self.writer.as_mut() else {
+            return Err(RecordError::Stopped {
+                path: self.path.clone(),
+                message: "already finished".into(),
+            });
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.frames,
+            log_time,
+            publish_time: log_time,
+        };
+        if let Err(e) = w.write_to_known_channel(&header, &bytes) {
+            let message = e.to_string();
+            self.failed = Some(message.clone());
+            // Nothing more goes in; dropping the writer makes its own last attempt at a
+            // summary, whose errors it ignores.
+            drop(self.writer.take());
+            return Err(RecordError::Write {
+                path: self.path.clone(),
+                message,
+            });
+        }
+        self.bytes_in += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Records one frame: `/clock` and `/fountain/density` always, the others when due.
+    pub fn record(
+        &mut self,
+        frame: &Frame,
+        status: &Status,
+        world: &World,
+    ) -> Result<(), RecordError> {
+        let t = frame.diagnostics.time;
+        let stamp = frame.sim_time_ns();
+        let header = Header {
+            stamp: Time::from_nanos(stamp),
+            frame_id: self.options.frame_id.clone(),
+        };
+        let lt = self.log_time(stamp);
+        let c = self.channels;
+        self.write(
+            c.clock,
+            lt,
+            &Clock {
+                clock: header.stamp,
+            },
+        )?;
+        self.write(
+            c.density,
+            lt,
+            &density_message(frame, status, header.clone()),
+        )?;
+        let points_period = if status.points_rate_hz > 0.0 {
+            1.0 / status.points_rate_hz
+        } else {
+            0.0
+        };
+        if due(&mut self.last_points, t, points_period) {
+            let cloud = point_cloud(&frame.particles, self.options.decimation, header.clone());
+            self.write(c.points, lt, &cloud)?;
+        }
+        if due(
+            &mut self.last_diagnostics,
+            t,
+            1.0 / self.options.diagnostics_rate_hz,
+        ) {
+            let msg = diagnostics_message(frame, status, 0.9, header.clone());
+            self.write(c.diagnostics, lt, &msg)?;
+        }
+        if due(
+            &mut self.last_markers,
+            t,
+            1.0 / self.options.markers_rate_hz,
+        ) {
+            self.write(c.markers, lt, &markers_message(world, header))?;
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Records an input about to be applied, before the next frame.
+    pub fn record_input(&mut self, input: &Input) -> Result<(), RecordError> {
+        let lt = match self.options.time_base {
+            TimeBase::Simulation => self.last_log_time,
+            TimeBase::Wall => now_ns(),
+        };
+        let line = InputLine {
+            data: input_to_text(input),
+        };
+        self.write(self.channels.inputs, lt, &line)
+    }
+
+    /// Writes the summary and footer. Idempotent; an error if recording had failed.
+    pub fn finish_file(&mut self) -> Result<(), RecordError> {
+        if let Some(m) = &self.failed {
+            return Err(RecordError::Stopped {
+                path: self.path.clone(),
+                message: m.clone(),
+            });
+        }
+        if let Some(mut w) = self.writer.take() {
+            let r = w.finish().and_then(|_| {
+                use std::io::Write;
+                w.into_inner().flush().map_err(mcap::McapError::from)
+            });
+            if let Err(e) = r {
+                self.failed = Some(e.to_string());
+                return Err(RecordError::Write {
+                    path: self.path.clone(),
+                    message: e.to_string(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn due(last: &mut Option<f64>, t: f64, period: f64) -> bool {
+    // Half a microsecond of slack so a rate that divides the step rate stays exact.
+    let d = last.is_none_or(|l| t < l || t - l >= period - 1e-6);
+    if d {
+        *last = Some(t);
+    }
+    d
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Err(e) = self.finish_file()
+            && self.failed.is_none()
+        {
+            log::error!("{e}");
+        }
+    }
+}
+
+impl Sink for Recorder {
+    fn name(&self) -> &'static str {
+        "mcap"
+    }
+    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+        if self.failed.is_some() {
+            // Reported once already; the simulation goes on without the recording.
+            return Ok(());
+        }
+        self.record(frame, status, world).map_err(sink_err)
+    }
+    fn applied(&mut self, input: &Input) {
+        if self.failed.is_none()
+            && let Err(e) = self.record_input(input)
+        {
+            log::error!("{e}");
+        }
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.finish_file().map_err(sink_err)
+    }
+}
+
+fn sink_err(e: RecordError) -> SinkError {
+    SinkError {
+        sink: "mcap",
+        message: e.to_string(),
+    }
+}
+
+/// One input as a line of words; floats in Rust's shortest round-trip form, so
+/// [`input_from_text`] gives back the same bits.
+pub fn input_to_text(input: &Input) -> String {
+    match *input {
+        Input::Manual { speed, jitter } => format!("manual {speed} {jitter}"),
+        Input::Music => "music".into(),
+        Input::Note {
+            pitch,
+            loudness,
+            duration,
+        } => match pitch {
+            Some(p) => format!("note {p} {loudness} {duration}"),
+            None => format!("rest {loudness} {duration}"),
+        },
+        Input::Pause => "pause".into(),
+        Input::Resume => "resume".into(),
+        Input::Step => "step".into(),
+        Input::Reset => "reset".into(),
+        Input::SetIterations(n) => format!("iterations {n}"),
+        Input::SetPublishRate(hz) => format!("points_rate {hz}"),
+    }
+}
+
+/// Parses a line written by [`input_to_text`].
+pub fn input_from_text(line: &str) -> Result<Input, String> {
+    let w: Vec<&str> = line.split_whitespace().collect();
+    let f = |i: usize| -> Result<f32, String> {
+        w.get(i)
+            .ok_or_else(|| format!("{line:?}: missing argument {i}"))?
+            .parse::<f32>()
+            .map_err(|e| format!("{line:?}: {e}"))
+    };
+    let n = |k: usize| {
+        if w.len() == k {
+            Ok(())
+        } else {
+            Err(format!("{line:?}: expected {} words", k))
+        }
+    };
+    Ok(match w.first().copied() {
+        Some("manual") => {
+            n(3)?;
+            Input::Manual {
+                speed: f(1)?,
+                jitter: f(2)?,
+            }
+        }
+        Some("music") => Input::Music,
+        Some("note") => {
+            n(4)?;
+            Input::Note {
+                pitch: Some(f(1)?),
+                loudness: f(2)?,
+                duration: f(3)?,
+            }
+        }
+        Some("rest") => {
+            n(3)?;
+            Input::Note {
+                pitch: None,
+                loudness: f(1)?,
+                duration: f(2)?,
+            }
+        }
+        Some("pause") => Input::Pause,
+        Some("resume") => Input::Resume,
+        Some("step") => Input::Step,
+        Some("reset") => Input::Reset,
+        Some("iterations") => {
+            n(2)?;
+            Input::SetIterations(w[1].parse().map_err(|e| format!("{line:?}: {e}"))?)
+        }
+        Some("points_rate") => {
+            n(2)?;
+            Input::SetPublishRate(w[1].parse().map_err(|e| format!("{line:?}: {e}"))?)
+        }
+        _ => return Err(format!("unknown input {line:?}")),
+    })
+}
+
+/// A recording could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not an MCAP file at all.
+    #[error("{path} is not an MCAP file (no MCAP magic at its start)")]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
+    /// MCAP, but not a ROS 2 recording.
+    #[error("{path} has profile {profile:?}, not \"ros2\": not a ROS 2 recording")]
+    WrongProfile {
+        /// The file.
+        path: PathBuf,
+        /// Its profile.
+        profile: String,
+    },
+    /// Damaged before any message could be read.
+    #[error("{path} is damaged: {message}")]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// What the reader said.
+        message: String,
+    },
+    /// No `/fountain/...` topics.
+    #[error("{path} has no fountain topics (topics: {topics})")]
+    NoFountainTopics {
+        /// The file.
+        path: PathBuf,
+        /// The topics it has.
+        topics: String,
+    },
+}
+
+/// One recorded message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordedMessage {
+    /// Topic name.
+    pub topic: String,
+    /// Type, `package/msg/Name`.
+    pub type_name: String,
+    /// Frame index (see the module docs).
+    pub sequence: u32,
+    /// Log time, ns.
+    pub log_time: u64,
+    /// The CDR bytes.
+    pub data: Vec<u8>,
+}
+
+/// A recording read back whole, tolerating a missing summary (a killed recorder).
+#[derive(Clone, Debug, Default)]
+pub struct Recording {
+    /// The `fountain` metadata (scene, seed, ...); empty if the file has none.
+    pub metadata: BTreeMap<String, String>,
+    /// Every message, in file order.
+    pub messages: Vec<RecordedMessage>,
+    /// Whether the file ended without its summary and footer (it was not finished).
+    pub unfinished: bool,
+    /// The file's length, bytes.
+    pub file_len: u64,
+}
+
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+impl Recording {
+    /// Reads `path` by scanning it from the start (so a crashed file reads up to its last
+    /// complete chunk).
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, ReadError> {
+        let path = path.as_ref().to_path_buf();
+        let buf = std::fs::read(&path).map_err(|source| ReadError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        Self::parse(&buf, &path)
+    }
+
+    /// Reads a recording from bytes; `path` is for messages.
+    pub fn parse(buf: &[u8], path: &Path) -> Result<Self, ReadError> {
+        use mcap::read::{LinearReader, Options};
+        use mcap::records::Record;
+        let path = path.to_path_buf();
+        if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
+            return Err(ReadError::NotMcap { path });
+        }
+        let unfinished = buf.len() < 2 * MAGIC.len() || &buf[buf.len() - MAGIC.len()..] != MAGIC;
+        let opts = Options::IgnoreEndMagic.into();
+        let damaged = |e: mcap::McapError| ReadError::Damaged {
+            path: path.clone(),
+            message: e.to_string(),
+        };
+        let mut out = Recording {
+            unfinished,
+            file_len: buf.len() as u64,
+            ..Default::default()
+        };
+        let mut saw_header = false;
+        for rec in LinearReader::new_with_options(buf, opts).map_err(damaged)? {
+            match rec {
+                Ok(Record::Header(h)) => {
+                    saw_header = true;
+                    if h.profile != "ros2" {
+                        return Err(ReadError::WrongProfile {
+                            path,
+                            profile: h.profile,
+                        });
+                    }
+                }
+                Ok(Record::Metadata(m)) if m.name == METADATA_NAME => out.metadata = m.metadata,
+                Ok(_) => {}
+                Err(e) if saw_header => {
+                    log::debug!("{}: scan stopped at a damaged record: {e}", path.display());
+                    out.unfinished = true;
+                    break;
+                }
+                Err(e) => return Err(damaged(e)),
+            }
+        }
+        if !saw_header {
+            return Err(ReadError::Damaged {
+                path,
+                message: "no header record".into(),
+            });
+        }
+        for m in mcap::MessageStream::new_with_options(buf, opts).map_err(damaged)? {
+            match m {
+                Ok(m) => out.messages.push(RecordedMessage {
+                    topic: m.channel.topic.clone(),
+                    type_name: m
+                        .channel
+                        .schema
+                        .as_ref()
+                        .map(|s| s.name.clone())
+                        .unwrap_or_default(),
+                    sequence: m.sequence,
+                    log_time: m.log_time,
+                    data: m.data.into_owned(),
+                }),
+                Err(e) => {
+                    log::debug!("{}: messages end at a damaged record: {e}", path.display());
+                    out.unfinished = true;
+                    break;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Fails unless the recording has topics under the fountain prefix.
+    pub fn require_fountain_topics(&self, path: &Path) -> Result<(), ReadError> {
+        let prefix = self.prefix();
+        if self
+            .messages
+            .iter()
+            .any(|m| m.topic.starts_with(&format!("{prefix}/")))
+        {
+            return Ok(());
+        }
+        let topics: std::collections::BTreeSet<&str> =
+            self.messages.iter().map(|m| m.topic.as_str()).collect();
+        Err(ReadError::NoFountainTopics {
+            path: path.to_path_buf(),
+            topics: if topics.is_empty() {
+                "none".into()
+            } else {
+                topics.into_iter().collect::<Vec<_>>().join(", ")
+            },
+        })
+    }
+
+    /// The recorded topic prefix (default `/fountain`).
+    pub fn prefix(&self) -> String {
+        self.metadata
+            .get("topic_prefix")
+            .cloned()
+            .unwrap_or_else(|| "/fountain".into())
+    }
+
+    /// Per topic: type, message count, first and last log time.
+    pub fn topics(&self) -> BTreeMap<String, (String, u64, u64, u64)> {
+        let mut t: BTreeMap<String, (String, u64, u64, u64)> = BTreeMap::new();
+        for m in &self.messages {
+            let e = t
+                .entry(m.topic.clone())
+                .or_insert((m.type_name.clone(), 0, u64::MAX, 0));
+            e.1 += 1;
+            e.2 = e.2.min(m.log_time);
+            e.3 = e.3.max(m.log_time);
+        }
+        t
+    }
+}
+
+/// A frame of a re-simulation differed from the recording.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Divergence {
+    /// Frame index.
+    pub frame: u32,
+    /// Topic.
+    pub topic: String,
+    /// What differed.
+    pub detail: String,
+}
+
+/// What a re-simulation checked.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ResimReport {
+    /// Frames stepped.
+    pub frames: u32,
+    /// Inputs applied.
+    pub inputs: u32,
+    /// Density messages compared (all identical unless `divergence`).
+    pub density_checked: u32,
+    /// Point clouds compared.
+    pub points_checked: u32,
+    /// The first difference, if any.
+    pub divergence: Option<Divergence>,
+}
+
+/// Re-simulation could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ResimError {
+    /// The recording lacks what re-simulation needs.
+    #[error("the recording cannot be re-simulated: {0}")]
+    Missing(String),
+    /// The recorded scene is invalid.
+    #[error("the recorded scene: {0}")]
+    Scene(String),
+}
+
+/// Rebuilds the world from the recorded scene and seed, applies the recorded inputs before
+/// the frames they were recorded before, and compares every recorded `/fountain/density`
+/// (deterministic fields, bitwise) and `/fountain/points` (CDR bytes) frame. Stops at the
+/// first divergence.
+pub fn resimulate(rec: &Recording) -> Result<ResimReport, ResimError> {
+    use crate::node::{MockClock, Node, NodeOptions};
+    let md = |k: &str| {
+        rec.metadata
+            .get(k)
+            .ok_or_else(|| ResimError::Missing(format!("no {k:?} in the fountain metadata")))
+    };
+    let text = md("scene")?;
+    let seed: u64 = md("seed")?
+        .parse()
+        .map_err(|e| ResimError::Missing(format!("bad seed: {e}")))?;
+    let decimation: usize = md("decimation")?
+        .parse()
+        .map_err(|e| ResimError::Missing(format!("bad decimation: {e}")))?;
+    let prefix = rec.prefix();
+    let mut scene = crate::config::parse_scene(text, Path::new("(recorded scene)"))
+        .map_err(|e| ResimError::Scene(e.to_string()))?;
+    scene.seed = seed;
+    let world = World::new(scene).map_err(|e| ResimError::Scene(e.to_string()))?;
+    let mut options = NodeOptions::default();
+    options.pacing.real_time = false;
+    let mut node = Node::new(world, MockClock::default(), options);
+
+    let (points_t, density_t, inputs_t) = (
+        format!("{prefix}/points"),
+        format!("{prefix}/density"),
+        format!("{prefix}/inputs"),
+    );
+    let mut inputs: BTreeMap<u32, Vec<Input>> = BTreeMap::new();
+    let mut density: BTreeMap<u32, &[u8]> = BTreeMap::new();
+    let mut points: BTreeMap<u32, &[u8]> = BTreeMap::new();
+    for m in &rec.messages {
+        if m.topic == inputs_t {
+            let line: InputLine = msgs::decode(&m.data)
+                .map_err(|e| ResimError::Missing(format!("bad input message: {e}")))?;
+            let i = input_from_text(&line.data).map_err(ResimError::Missing)?;
+            inputs.entry(m.sequence).or_default().push(i);
+        } else if m.topic == density_t {
+            density.insert(m.sequence, &m.data);
+        } else if m.topic == points_t {
+            points.insert(m.sequence, &m.data);
+        }
+    }
+    let last = density.keys().chain(points.keys()).max().copied();
+    let Some(last) = last else {
+        return Err(ResimError::Missing("no recorded frames".into()));
+    };
+    let mut report = ResimReport::default();
+    let diverge = |report: &mut ResimReport, frame, topic: &str, detail: String| {
+        report.divergence = Some(Divergence {
+            frame,
+            topic: topic.into(),
+            detail,
+        });
+    };
+    for f in 0..=last {
+        for i in inputs.get(&f).into_iter().flatten() {
+            node.apply(*i);
+            report.inputs += 1;
+        }
+        node.step();
+        report.frames += 1;
+        let frame = node.frame();
+        if let Some(bytes) = density.get(&f) {
+            let want: DensityDiagnostics = match msgs::decode(bytes) {
+                Ok(m) => m,
+                Err(e) => {
+                    diverge(&mut report, f, &density_t, format!("undecodable: {e}"));
+                    return Ok(report);
+                }
+            };
+            let got = density_message(frame, node.status(), want.header.clone());
+            if let Some(d) = density_difference(&want, &got) {
+                diverge(&mut report, f, &density_t, d);
+                return Ok(report);
+            }
+            report.density_checked += 1;
+        }
+        if let Some(bytes) = points.get(&f) {
+            let want: PointCloud2 = match msgs::decode(bytes) {
+                Ok(m) => m,
+                Err(e) => {
+                    diverge(&mut report, f, &points_t, format!("undecodable: {e}"));
+                    return Ok(report);
+                }
+            };
+            let got = point_cloud(&frame.particles, decimation, want.header.clone());
+            if got != want {
+                let detail = if got.width != want.width {
+                    format!("width {} recorded, {} re-simulated", want.width, got.width)
+                } else {
+                    let at = got
+                        .data
+                        .iter()
+                        .zip(&want.data)
+                        .position(|(a, b)| a != b)
+                        .unwrap_or(0);
+                    let p = at / 32;
+                    format!(
+                        "point {p} (byte {} of 32) differs: recorded {:02x?}, re-simulated {:02x?}",
+                        at % 32,
+                        &want.data[p * 32..(p * 32 + 32).min(want.data.len())],
+                        &got.data[p * 32..(p * 32 + 32).min(got.data.len())],
+                    )
+                };
+                diverge(&mut report, f, &points_t, detail);
+                return Ok(report);
+            }
+            report.points_checked += 1;
+        }
+    }
+    Ok(report)
+}
+
+/// The deterministic fields of two density messages, compared bitwise; `None` if equal.
+/// Timing (`step_time`, `real_time_factor`) and transport counters are not compared.
+fn density_difference(want: &DensityDiagnostics, got: &DensityDiagnostics) -> Option<String> {
+    let f = [
+        ("rest_density", want.rest_density, got.rest_density),
+        ("mean_density", want.mean_density, got.mean_density),
+        ("max_density", want.max_density, got.max_density),
+        ("mean_error", want.mean_error, got.mean_error),
+        ("max_error", want.max_error, got.max_error),
+        ("pump_speed", want.pump_speed, got.pump_speed),
+    ];
+    if want.step != got.step {
+        return Some(format!(
+            "step {} recorded, {} re-simulated",
+            want.step, got.step
+        ));
+    }
+    if want.particle_count != got.particle_count || want.solver_iterations != got.solver_iterations
+    {
+        return Some(format!(
+            "particles/iterations {}/{} recorded, {}/{} re-simulated",
+            want.particle_count, want.solver_iterations, got.particle_count, got.solver_iterations
+        ));
+    }
+    f.iter()
+        .find(|(_, a, b)| a.to_bits() != b.to_bits())
+        .map(|(n, a, b)| format!("{n} {a:?} recorded, {b:?} re-simulated"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inputs_round_trip_through_text_bit_for_bit() {
+        let all = [
+            Input::Manual {
+                speed: 1.0 / 3.0,
+                jitter: 0.1,
+            },
+            Input::Music,
+            Input::Note {
+                pitch: Some(61.5),
+                loudness: 0.7,
+                duration: 0.25,
+            },
+            Input::Note {
+                pitch: None,
+                loudness: 0.0,
+                duration: 0.0,
+            },
+            Input::Pause,
+            Input::Resume,
+            Input::Step,
+            Input::Reset,
+            Input::SetIterations(7),
+            Input::SetPublishRate(12.5),
+        ];
+        for i in all {
+            assert_eq!(input_from_text(&input_to_text(&i)), Ok(i));
+        }
+        assert!(input_from_text("manual 1").is_err());
+        assert!(input_from_text("bogus").is_err());
+    }
+}
