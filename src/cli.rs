@@ -27,6 +27,10 @@ pub enum Command {
     Plot(PlotArgs),
     /// Play a music or voice source as notes (`--dry-run`: print them as JSON lines).
     Notes(NotesArgs),
+    /// Republish a recording on ROS 2, or re-simulate it and check it bit for bit.
+    Replay(ReplayArgs),
+    /// Topics, message counts, duration, scene and seed of a recording.
+    Info(InfoArgs),
 }
 
 #[derive(Debug, Args)]
@@ -85,6 +89,53 @@ pub struct AudioArgs {
     pub silence_db: f32,
 }
 
+/// Recording options shared by `run` and `simulate`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// Uncompressed bytes per MCAP chunk (a crash loses at most one chunk).
+    #[arg(long, default_value_t = fountain::transport::mcap::DEFAULT_CHUNK_SIZE)]
+    pub chunk_size: u64,
+    /// Write uncompressed chunks instead of zstd.
+    #[arg(long)]
+    pub no_compression: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Re-simulate from the recorded scene, seed and inputs and compare every frame.
+    #[arg(long)]
+    pub resimulate: bool,
+    /// Playback speed factor (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Start over at the end.
+    #[arg(long = "loop")]
+    pub looping: bool,
+    /// Skip the first S seconds of the recording.
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
+    /// Only these topics (default: every recorded output).
+    #[arg(long, value_delimiter = ',')]
+    pub topics: Vec<String>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Node settings for the ROS 2 publishers (domain, discovery range).
+    #[arg(long, value_name = "FILE")]
+    pub node_config: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Also print the recorded scene text.
+    #[arg(long)]
+    pub scene: bool,
+}
+
 /// Options every command that builds a world shares.
 #[derive(Debug, Args)]
 pub struct WorldArgs {
@@ -128,6 +179,14 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 1, requires = "governor",
           value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub governor_floor: u32,
+    /// Record every step to this MCAP file (simulation-time stamps).
+    #[arg(long, short = 'o', value_name = "FILE.mcap")]
+    pub output: Option<PathBuf>,
+    /// `/fountain/points` rate in the recording, simulated Hz (0 = every step).
+    #[arg(long, default_value_t = 0.0)]
+    pub points_rate: f64,
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -359,4 +418,9 @@ pub struct RunArgs {
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
     #[arg(long, value_name = "PREFIX")]
     pub iox2_prefix: Option<String>,
+    /// Record the run (outputs and applied inputs) to this MCAP file (wall-time stamps).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    #[command(flatten)]
+    pub record_options: RecordArgs,
 }

@@ -9,8 +9,9 @@ use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use cli::{
-    BenchCommand, BenchDambreakArgs, BenchStepArgs, BenchTradeArgs, Cli, Command, NotesArgs,
-    NotesSource, PathChoice, PlotArgs, RenderArgs, RunArgs, SimulateArgs, WorldArgs,
+    BenchCommand, BenchDambreakArgs, BenchStepArgs, BenchTradeArgs, Cli, Command, InfoArgs,
+    NotesArgs, NotesSource, PathChoice, PlotArgs, RecordArgs, RenderArgs, ReplayArgs, RunArgs,
+    SimulateArgs, WorldArgs,
 };
 use fountain::music::{self, Conductor, NoteSink};
 use fountain::offline::{DiagnosticsCsv, write_positions};
@@ -28,7 +29,31 @@ fn main() -> Result<()> {
         Command::Render(args) => render(args),
         Command::Plot(args) => plot(args),
         Command::Notes(args) => notes(args),
+        Command::Replay(args) => replay(args),
+        Command::Info(args) => info(args),
     }
+}
+
+/// Opens a recorder for a world built from `args`, with the scene text and seed it needs
+/// to be re-simulated.
+fn recorder(
+    path: &std::path::Path,
+    world_args: &WorldArgs,
+    world: &World,
+    record: &RecordArgs,
+    mut options: fountain::transport::mcap::RecorderOptions,
+) -> Result<fountain::transport::mcap::Recorder> {
+    use fountain::transport::mcap::{Recorder, RecordingInfo};
+    let scene_text = std::fs::read_to_string(&world_args.scene)
+        .with_context(|| format!("cannot read {}", world_args.scene.display()))?;
+    options.chunk_size = record.chunk_size.max(1);
+    options.compress = !record.no_compression;
+    let info = RecordingInfo {
+        scene_text,
+        scene_path: world_args.scene.display().to_string(),
+        seed: world.params().seed,
+    };
+    Ok(Recorder::create(path, &info, options)?)
 }
 
 fn thread_pool(threads: Option<u32>) -> Result<rayon::ThreadPool> {
@@ -122,12 +147,35 @@ fn run(args: RunArgs) -> Result<()> {
     } else {
         None
     };
+    let recording = match &args.record {
+        Some(path) => {
+            let r = &config.ros2;
+            let ns = r.namespace.trim_end_matches('/').to_string();
+            let options = fountain::transport::mcap::RecorderOptions {
+                topic_prefix: format!("{ns}/{}", r.name),
+                root_prefix: ns,
+                frame_id: r.frame_id.clone(),
+                decimation: config.points.decimation as usize,
+                diagnostics_rate_hz: r.diagnostics_rate_hz,
+                markers_rate_hz: r.markers_rate_hz,
+                time_base: fountain::transport::mcap::TimeBase::Wall,
+                ..Default::default()
+            };
+            let rec = recorder(path, &args.world, &world, &args.record_options, options)?;
+            log::info!("recording to {}", path.display());
+            Some(rec)
+        }
+        None => None,
+    };
     let mut node = Node::new(world, SystemClock::default(), options);
     if let Some(sink) = sink {
         node.add_sink(Box::new(sink));
     }
     if let Some(sink) = iox2 {
         node.add_sink(Box::new(sink));
+    }
+    if let Some(rec) = recording {
+        node.add_sink(Box::new(rec));
     }
     log::info!(
         "running {} ({} particles){}",
@@ -166,18 +214,30 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         .as_ref()
         .map(DiagnosticsCsv::create)
         .transpose()?;
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(args.steps)
+    let mut recording = match &args.output {
+        Some(path) => Some(recorder(
+            path,
+            &args.world,
+            &world,
+            &args.record,
+            Default::default(),
+        )?),
+        None => None,
     };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta}",
-        )
-        .expect("static template")
-        .progress_chars("=> "),
-    );
+    // The status a node stepping as fast as possible would report, for the recorder.
+    let status = fountain::node::Status {
+        paused: false,
+        steps_taken: 0,
+        real_time_factor: 1.0,
+        rejected_inputs: 0,
+        pump_mode: fountain::node::PumpMode::Music,
+        points_rate_hz: args.points_rate,
+        behind_warnings: 0,
+        real_time: false,
+    };
+    let mut frame = fountain::frame::Frame::default();
+    let mut write_cost = Duration::ZERO;
+    let bar = progress_bar(args.steps, args.quiet);
     bar.set_message(world.params().name.clone());
     let dt = Duration::from_secs_f64(world.params().time.dt as f64);
     let mut governor = args.governor.then(|| {
@@ -192,9 +252,9 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     let mut jet = conductor.as_ref().map(|_| JetLog::default());
     let started = Instant::now();
     pool.install(|| -> Result<()> {
-        // Real-time schedule: step k ends no earlier than `anchor + (k − anchor_k)·dt`.
-        // A step that finishes more than one dt late re-anchors the schedule instead of
-        // racing to catch up.
+        // Real-time schedule (with --governor): step k ends no earlier than
+        // `anchor + (k − anchor_k)·dt`. A step that finishes more than one dt late
+        // re-anchors the schedule instead of racing to catch up.
         let (mut anchor, mut anchor_k) = (Instant::now(), 0u64);
         for k in 0..args.steps {
             if let Some(c) = conductor.as_mut() {
@@ -209,6 +269,12 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             let wall = t0.elapsed();
             if let Some(csv) = csv.as_mut() {
                 csv.row(&d)?;
+            }
+            if let Some(rec) = recording.as_mut() {
+                frame.capture(&world);
+                let t0 = Instant::now();
+                rec.record(&frame, &status, &world)?;
+                write_cost += t0.elapsed();
             }
             most_substeps = most_substeps.max(d.substeps);
             clamped_steps += u64::from(d.clamped + d.limited > 0);
@@ -234,8 +300,26 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         Ok(())
     })?;
     bar.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
     if let Some(csv) = csv {
         csv.finish()?;
+    }
+    if let Some(mut rec) = recording {
+        let t0 = Instant::now();
+        rec.finish_file()?;
+        write_cost += t0.elapsed();
+        if !args.quiet {
+            let len = std::fs::metadata(rec.path()).map(|m| m.len()).unwrap_or(0);
+            eprintln!(
+                "recorded {}: {} bytes ({:.2} MB) from {} message bytes (ratio {:.2}), write cost {:.2} ms per frame",
+                rec.path().display(),
+                len,
+                len as f64 / 1e6,
+                rec.bytes_written(),
+                rec.bytes_written() as f64 / len.max(1) as f64,
+                write_cost.as_secs_f64() * 1e3 / args.steps.max(1) as f64,
+            );
+        }
     }
     if let Some(path) = &args.positions {
         write_positions(path, &world.positions_by_id())?;
@@ -245,7 +329,6 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     }
     if !args.quiet {
         let d = world.diagnostics();
-        let wall = started.elapsed().as_secs_f64();
         eprintln!(
             "{}: {} steps ({} substeps each) of {} particles in {:.2} s ({:.0} particle-steps/s); t = {:.3} s, mean density {:.1} (error {:.3} %), max speed {:.2} m/s",
             world.params().name,
@@ -283,6 +366,76 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+fn info(args: InfoArgs) -> Result<()> {
+    use fountain::transport::mcap::Recording;
+    let rec = Recording::open(&args.file)?;
+    rec.require_fountain_topics(&args.file)?;
+    let topics = rec.topics();
+    let (t0, t1) = topics
+        .values()
+        .fold((u64::MAX, 0), |(a, b), t| (a.min(t.2), b.max(t.3)));
+    println!("file:      {}", args.file.display());
+    println!("size:      {} bytes", rec.file_len);
+    println!(
+        "state:     {}",
+        if rec.unfinished {
+            "unfinished (no summary: read by scanning; the last chunk may be lost)"
+        } else {
+            "complete"
+        }
+    );
+    let md = |k: &str| rec.metadata.get(k).map(String::as_str).unwrap_or("?");
+    println!("scene:     {}", md("scene_path"));
+    println!("seed:      {}", md("seed"));
+    println!("version:   fountain {}", md("fountain_version"));
+    println!("time base: {}", md("time_base"));
+    println!("messages:  {}", rec.messages.len());
+    if t1 >= t0 {
+        println!("duration:  {:.3} s", (t1 - t0) as f64 * 1e-9);
+    }
+    println!("topics:");
+    for (topic, (ty, n, _, _)) in &topics {
+        println!("  {topic:<24} {n:>8} msgs  {ty}");
+    }
+    if args.scene {
+        println!("--- scene ---\n{}", md("scene"));
+    }
+    Ok(())
+}
+
+fn replay(args: ReplayArgs) -> Result<()> {
+    use fountain::transport::mcap::{Recording, resimulate};
+    let rec = Recording::open(&args.file)?;
+    rec.require_fountain_topics(&args.file)?;
+    if rec.unfinished && !args.quiet {
+        eprintln!(
+            "{}: unfinished recording (no summary); reading what was written",
+            args.file.display()
+        );
+    }
+    if args.resimulate {
+        let report = resimulate(&rec)?;
+        match &report.divergence {
+            None => {
+                println!(
+                    "identical: {} frames re-simulated, {} inputs applied, {} density and {} points frames bit-identical",
+                    report.frames, report.inputs, report.density_checked, report.points_checked
+                );
+                Ok(())
+            }
+            Some(d) => {
+                println!(
+                    "DIVERGED at frame {} on {}: {} (after {} density and {} points frames identical)",
+                    d.frame, d.topic, d.detail, report.density_checked, report.points_checked
+                );
+                std::process::exit(1);
+            }
+        }
+    } else {
+        replay_ros2(&args, &rec)
+    }
 }
 
 fn bench_step(args: BenchStepArgs) -> Result<()> {
@@ -808,4 +961,8 @@ fn play(source: NotesSource, sink: &mut dyn NoteSink) -> Result<()> {
         }
     }
     Ok(())
+}
+
+fn replay_ros2(_args: &ReplayArgs, _rec: &fountain::transport::mcap::Recording) -> Result<()> {
+    anyhow::bail!("ROS 2 republishing is not built yet")
 }

@@ -2,5 +2,6 @@
 //! outside world.
 
 pub mod iox2;
+pub mod mcap;
 pub mod ros2;
 pub mod ros2_notes;
