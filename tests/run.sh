@@ -36,6 +36,5 @@ fi
 bash tests/peers/setup_env.sh
 (
     . target/peers-env.sh
-    cd tests/peers
-    FOUNTAIN_BIN="$PWD/../../target/debug/fountain" python -m pytest -q -s -p no:cacheprovider .
+    FOUNTAIN_BIN="$PWD/target/debug/fountain" python -m pytest -q -s -p no:cacheprovider tests/peers
 )

@@ -179,12 +179,12 @@ def test_inputs_over_shared_memory_are_validated(procs, node_config):
     d = wait_density(reader, lambda d: d.rejected_inputs >= rejected + 3)
     assert d.rejected_inputs == rejected + 3
     assert d.pump_speed == pytest.approx(2.5)
-    # Back to music: a note an octave above middle C gives base speed × √2.
+    # Back to music: C5 maps to 4 + (72 − 48)/(84 − 48)·(14 − 4) m/s with the default
+    # [music] mapping (the slew limit ramps the pump there in a few steps).
     writer.send_pump(0, 0.0)
     writer.send_note(72.0, loudness=1.0)
-    d = wait_density(
-        reader, lambda d: d.pump_speed == pytest.approx(5.0 * math.sqrt(2), rel=1e-5)
-    )
+    expected = 4.0 + (72.0 - 48.0) / (84.0 - 48.0) * (14.0 - 4.0)
+    d = wait_density(reader, lambda d: d.pump_speed == pytest.approx(expected, rel=1e-5))
     assert d.rejected_inputs == rejected + 3
 
 
