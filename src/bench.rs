@@ -37,15 +37,7 @@ pub fn time_steps(world: &mut World, warmup: u64, steps: u64) -> StepTiming {
     let start = Instant::now();
     for _ in 0..steps {
         let d = world.step();
-        let s = &d.stages;
-        let acc = &mut t.stages;
-        acc.predict += s.predict;
-        acc.neighbours += s.neighbours;
-        acc.solve += s.solve;
-        acc.velocity += s.velocity;
-        acc.vorticity += s.vorticity;
-        acc.viscosity += s.viscosity;
-        acc.commit += s.commit;
+        t.stages += &d.stages;
         pairs += d.neighbour_pairs;
     }
     t.wall = start.elapsed();

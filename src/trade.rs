@@ -165,14 +165,7 @@ pub fn run(scene: SceneParams, duration: f64) -> Result<Run, InvalidParam> {
         r.substeps += d.substeps as u64;
         err_sum += d.mean_error as f64;
         r.max_error = r.max_error.max(d.max_error as f64);
-        let (a, b) = (&mut r.stages, &d.stages);
-        a.predict += b.predict;
-        a.neighbours += b.neighbours;
-        a.solve += b.solve;
-        a.velocity += b.velocity;
-        a.vorticity += b.vorticity;
-        a.viscosity += b.viscosity;
-        a.commit += b.commit;
+        r.stages += &d.stages;
         r.series.push((world.time(), obs.measure(&world)));
     }
     r.wall = wall;

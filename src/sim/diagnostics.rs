@@ -22,6 +22,18 @@ pub struct StageTimes {
     pub commit: Duration,
 }
 
+impl std::ops::AddAssign<&StageTimes> for StageTimes {
+    fn add_assign(&mut self, o: &StageTimes) {
+        self.predict += o.predict;
+        self.neighbours += o.neighbours;
+        self.solve += o.solve;
+        self.velocity += o.velocity;
+        self.vorticity += o.vorticity;
+        self.viscosity += o.viscosity;
+        self.commit += o.commit;
+    }
+}
+
 impl StageTimes {
     /// Names and values, in stage order.
     pub fn named(&self) -> [(&'static str, Duration); 7] {
