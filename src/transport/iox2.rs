@@ -75,9 +75,9 @@ pub struct Density {
     pub mean_density: f32,
     /// Highest density, kg/m³.
     pub max_density: f32,
-    /// Mean relative density error (ρ/ρ₀ − 1).
+    /// Mean compression error, mean(max(ρ/ρ0 − 1, 0)), %.
     pub mean_error: f32,
-    /// Highest relative density error.
+    /// Highest compression error, %.
     pub max_error: f32,
     /// Constraint iterations per substep.
     pub solver_iterations: u32,
