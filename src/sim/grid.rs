@@ -26,6 +26,47 @@ pub struct NeighbourBlock {
     start: Vec<u32>,
     /// Neighbour indices into the cell-ordered particle arrays (never the particle itself).
     list: Vec<u32>,
+    /// The candidates of the cell last scanned (reused by its other particles).
+    stage: Stage,
+}
+
+/// The 27-cell candidates of one cell, copied out contiguously as a struct of arrays.
+///
+/// Every particle of a cell scans the same candidates (about 8 particles a cell at the
+/// scenes' `h = 2·spacing`), so staging them once lets the vector scan load 16 positions
+/// a time instead of gathering them, and runs the 9 runs as one padded sequence.
+#[derive(Clone, Debug, Default)]
+struct Stage {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+    /// Index of each candidate in the cell-ordered arrays; padding is `u32::MAX`.
+    idx: Vec<u32>,
+}
+
+impl Stage {
+    /// Pads with far-away candidates to a whole number of 16-lane groups: their
+    /// distance is infinite, so no scan ever keeps one.
+    const LANES: usize = 16;
+
+    fn fill(&mut self, sorted: &[Vec3A], runs: &[(u32, u32); 9]) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        self.idx.clear();
+        for &(start, end) in runs {
+            let run = &sorted[start as usize..end as usize];
+            self.x.extend(run.iter().map(|p| p.x));
+            self.y.extend(run.iter().map(|p| p.y));
+            self.z.extend(run.iter().map(|p| p.z));
+            self.idx.extend(start..end);
+        }
+        let padded = self.idx.len().next_multiple_of(Self::LANES);
+        self.x.resize(padded, f32::INFINITY);
+        self.y.resize(padded, f32::INFINITY);
+        self.z.resize(padded, f32::INFINITY);
+        self.idx.resize(padded, u32::MAX);
+    }
 }
 
 impl NeighbourBlock {
@@ -172,8 +213,24 @@ impl Grid {
             block.start.clear();
             block.list.clear();
             block.start.push(0);
+            let mut staged = None;
             for i in lo..hi {
-                this.scan_neighbours(i, sorted, &mut block.list, path);
+                match path {
+                    #[cfg(target_arch = "x86_64")]
+                    Path::Avx512 => {
+                        let key = this.sorted_keys[i];
+                        if staged != Some(key) {
+                            block.stage.fill(sorted, &this.stencil_runs(i));
+                            staged = Some(key);
+                        }
+                        // SAFETY: the path was detected on this CPU; the stage is padded
+                        // to whole lane groups.
+                        unsafe {
+                            avx512::scan_stage(&block.stage, sorted[i], i, this.h2, &mut block.list)
+                        }
+                    }
+                    _ => this.scan_neighbours(i, sorted, &mut block.list),
+                }
                 block.start.push(block.list.len() as u32);
             }
         });
@@ -201,22 +258,15 @@ impl Grid {
         runs
     }
 
+    /// Appends particle `i`'s neighbours to `out`, in stencil order (the portable path).
     #[inline(always)]
-    fn scan_neighbours(&self, i: usize, sorted: &[Vec3A], out: &mut Vec<u32>, path: Path) {
-        let runs = self.stencil_runs(i);
-        match path {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the path was detected on this CPU; the runs lie in `sorted`.
-            Path::Avx512 => unsafe { avx512::scan_runs(sorted, i, &runs, self.h2, out) },
-            _ => {
-                let pi = sorted[i];
-                for &(start, end) in &runs {
-                    let (start, end) = (start as usize, end as usize);
-                    for (j, &pj) in sorted[start..end].iter().enumerate() {
-                        if (pj - pi).length_squared() < self.h2 && start + j != i {
-                            out.push((start + j) as u32);
-                        }
-                    }
+    fn scan_neighbours(&self, i: usize, sorted: &[Vec3A], out: &mut Vec<u32>) {
+        let pi = sorted[i];
+        for (start, end) in self.stencil_runs(i) {
+            let (start, end) = (start as usize, end as usize);
+            for (j, &pj) in sorted[start..end].iter().enumerate() {
+                if (pj - pi).length_squared() < self.h2 && start + j != i {
+                    out.push((start + j) as u32);
                 }
             }
         }
@@ -240,24 +290,18 @@ impl Grid {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
+    use super::Stage;
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
-    /// Appends to `out` every `j` in `runs` (but `i`) within `√h2` of particle `i`, in
-    /// order: 16 candidates a time, kept by a compress-store.
+    /// Appends to `out` every staged candidate (but `i`) within `√h2` of `xi`, in order:
+    /// 16 candidates a time, kept by a compress-store.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F; `runs` and `i` must index `sorted`.
+    /// The CPU must support AVX-512F; the stage's arrays must be padded to a multiple of
+    /// 16 (as [`Stage::fill`] leaves them).
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn scan_runs(
-        sorted: &[Vec3A],
-        i: usize,
-        runs: &[(u32, u32); 9],
-        h2: f32,
-        out: &mut Vec<u32>,
-    ) {
-        let base = sorted.as_ptr() as *const f32;
-        let xi = sorted[i];
+    pub(super) unsafe fn scan_stage(st: &Stage, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>) {
         let (xi_x, xi_y, xi_z) = (
             _mm512_set1_ps(xi.x),
             _mm512_set1_ps(xi.y),
@@ -265,49 +309,34 @@ mod avx512 {
         );
         let vh2 = _mm512_set1_ps(h2);
         let self_idx = _mm512_set1_epi32(i as i32);
-        let lanes = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-        let zero = _mm512_setzero_ps();
-        out.reserve(runs.iter().map(|&(a, b)| (b - a) as usize).sum());
-        for &(start, end) in runs {
-            let (mut start, end) = (start as usize, end as usize);
-            while start < end {
-                let len = (end - start).min(16);
-                let live: __mmask16 = if len == 16 {
-                    0xFFFF
-                } else {
-                    ((1u32 << len) - 1) as u16
-                };
-                let idx = _mm512_add_epi32(_mm512_set1_epi32(start as i32), lanes);
-                // SAFETY: each register loads only the floats of live elements of
-                // `sorted` (4 mask bits per element); `out` has room for every candidate
-                // (reserved above), and `set_len` counts only the kept ones.
-                unsafe {
-                    let off = _mm512_slli_epi32::<2>(idx);
-                    let xj = _mm512_mask_i32gather_ps::<4>(zero, live, off, base);
-                    let yj = _mm512_mask_i32gather_ps::<4>(zero, live, off, base.add(1));
-                    let zj = _mm512_mask_i32gather_ps::<4>(zero, live, off, base.add(2));
-                    let (dx, dy, dz) = (
-                        _mm512_sub_ps(xi_x, xj),
-                        _mm512_sub_ps(xi_y, yj),
-                        _mm512_sub_ps(xi_z, zj),
-                    );
-                    // (x² + y²) + z² without fused multiply-adds: exactly the rounding of
-                    // the portable path, so a pair at r ≈ h is listed by both or neither.
-                    let xy = _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy));
-                    let r2 = _mm512_add_ps(xy, _mm512_mul_ps(dz, dz));
-                    let keep = live
-                        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, vh2)
-                        & _mm512_cmpneq_epi32_mask(idx, self_idx);
-                    let n = out.len();
-                    _mm512_mask_compressstoreu_epi32(
-                        out.as_mut_ptr().add(n) as *mut i32,
-                        keep,
-                        idx,
-                    );
-                    out.set_len(n + keep.count_ones() as usize);
-                }
-                start += len;
+        let n = st.idx.len();
+        debug_assert!(n % Stage::LANES == 0);
+        out.reserve(n);
+        let mut k = 0;
+        while k < n {
+            // SAFETY: `k + 16 <= n` for every array of the stage (padded); `out` has room
+            // for every candidate (reserved above), and `set_len` counts only the kept ones.
+            unsafe {
+                let xj = _mm512_loadu_ps(st.x.as_ptr().add(k));
+                let yj = _mm512_loadu_ps(st.y.as_ptr().add(k));
+                let zj = _mm512_loadu_ps(st.z.as_ptr().add(k));
+                let idx = _mm512_loadu_si512(st.idx.as_ptr().add(k) as *const __m512i);
+                let (dx, dy, dz) = (
+                    _mm512_sub_ps(xi_x, xj),
+                    _mm512_sub_ps(xi_y, yj),
+                    _mm512_sub_ps(xi_z, zj),
+                );
+                // (x² + y²) + z² without fused multiply-adds: exactly the rounding of
+                // the portable path, so a pair at r ≈ h is listed by both or neither.
+                let xy = _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy));
+                let r2 = _mm512_add_ps(xy, _mm512_mul_ps(dz, dz));
+                let keep = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, vh2)
+                    & _mm512_cmpneq_epi32_mask(idx, self_idx);
+                let len = out.len();
+                _mm512_mask_compressstoreu_epi32(out.as_mut_ptr().add(len) as *mut i32, keep, idx);
+                out.set_len(len + keep.count_ones() as usize);
             }
+            k += Stage::LANES;
         }
     }
 }
