@@ -310,7 +310,7 @@ mod avx512 {
         let vh2 = _mm512_set1_ps(h2);
         let self_idx = _mm512_set1_epi32(i as i32);
         let n = st.idx.len();
-        debug_assert!(n % Stage::LANES == 0);
+        debug_assert!(n.is_multiple_of(Stage::LANES));
         out.reserve(n);
         let mut k = 0;
         while k < n {
