@@ -14,9 +14,10 @@ pub struct StageTimes {
     pub solve: Duration,
     /// Velocity update and wall bounce.
     pub velocity: Duration,
-    /// Vorticity confinement.
+    /// Vorticity confinement; with viscosity on too, XSPH and the density measurement
+    /// as well (one pass takes the sums of both effects).
     pub vorticity: Duration,
-    /// XSPH viscosity (and the density measurement fused with it).
+    /// XSPH viscosity (and the density measurement fused with it), when vorticity is off.
     pub viscosity: Duration,
     /// Density measurement when viscosity is off, commit and statistics.
     pub commit: Duration,

@@ -76,6 +76,12 @@ impl NeighbourBlock {
         &self.list[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
+    /// Where the block's `k`-th particle's neighbours start in the block's list.
+    #[inline(always)]
+    pub fn offset(&self, k: usize) -> usize {
+        self.start[k] as usize
+    }
+
     /// Total neighbour entries in this block.
     pub fn pairs(&self) -> usize {
         self.list.len()

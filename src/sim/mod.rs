@@ -147,6 +147,11 @@ struct Scratch {
     omega: Vec<Vec3A>,
     /// `|ω|`.
     omega_len: Vec<f32>,
+    /// The XSPH velocity change, when the vorticity pass takes it.
+    xsph: Vec<Vec3A>,
+    /// Pair terms shared by the two passes of a constraint iteration, one per neighbour
+    /// block (the AVX-512 path only).
+    pairs: Vec<simd::PairTerms>,
 }
 
 /// The simulated scene: particles in a basin, and the solver that steps them.
@@ -342,6 +347,7 @@ impl Scratch {
         self.density.resize(n, 0.0);
         self.omega.resize(n, Vec3A::ZERO);
         self.omega_len.resize(n, 0.0);
+        self.xsph.resize(n, Vec3A::ZERO);
     }
 }
 

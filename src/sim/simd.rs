@@ -88,6 +88,34 @@ pub struct Correction {
     pub inv_q_dq: f32,
 }
 
+/// The pair terms of one neighbour block that a constraint iteration's λ pass computes
+/// and its correction pass reuses, laid out like the block's neighbour list.
+///
+/// Both passes read the same predicted positions, so `x_i − x_j`, the spiky factor
+/// `(h − r)²/r` and the `s_corr` ratio are the same in both: kept, the correction
+/// gathers only `λ_j` and takes no square root or division. The values are exactly
+/// those the correction would compute, so its result does not change by a bit.
+#[derive(Clone, Debug, Default)]
+pub struct PairTerms {
+    /// `(h − r)²/r` where `0 < r < h`, else 0.
+    f: Vec<f32>,
+    /// `x_i − x_j`, per axis.
+    d: [Vec<f32>; 3],
+    /// `(W(r)/W(Δq))⁴`, floored as in [`correction_sum`] (kept only with `s_corr` on).
+    t: Vec<f32>,
+}
+
+impl PairTerms {
+    /// Room for `pairs` pairs (`t` too when `tensile`); keeps the capacity.
+    pub fn resize(&mut self, pairs: usize, tensile: bool) {
+        self.f.resize(pairs, 0.0);
+        for d in &mut self.d {
+            d.resize(pairs, 0.0);
+        }
+        self.t.resize(if tensile { pairs } else { 0 }, 0.0);
+    }
+}
+
 /// Portable `Σ_j (λ_i + λ_j + s_corr) (h − r)²/r · (x_i − x_j)`; `s_corr` with `n = 4`
 /// when `TENSILE`.
 #[inline(always)]
@@ -148,7 +176,7 @@ pub(crate) mod avx512 {
     //! The AVX-512F lane loops and the pieces they share. Callers must have checked
     //! [`super::Path::Avx512`].
 
-    use super::{Correction, LambdaSums};
+    use super::{Correction, LambdaSums, PairTerms};
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
@@ -216,7 +244,7 @@ pub(crate) mod avx512 {
         y: __m512,
         z: __m512,
         h: __m512,
-        h2: __m512,
+        pub(super) h2: __m512,
     }
 
     impl Lanes {
@@ -284,22 +312,28 @@ pub(crate) mod avx512 {
         }
     }
 
-    /// [`super::lambda_sums`], 16 lanes at a time.
+    /// [`super::lambda_sums`], 16 lanes at a time, keeping each pair's terms in
+    /// `terms` from index `at` on (the offset of `nbrs` in its block's list) for
+    /// [`correction_sum`]; the `s_corr` ratio too when `TENSILE`.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F, and every index in `nbrs` must be `< pos.len()`.
+    /// The CPU must support AVX-512F, every index in `nbrs` must be `< pos.len()`, and
+    /// `terms` must have room for `at + nbrs.len()` pairs (`t` too when `TENSILE`).
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn lambda_sums(
+    pub unsafe fn lambda_sums<const TENSILE: bool>(
         pos: &[Vec3A],
         i: usize,
         nbrs: &[u32],
-        h: f32,
-        h2: f32,
+        c: &Correction,
+        terms: &mut PairTerms,
+        at: usize,
     ) -> LambdaSums {
-        let l = Lanes::new(pos[i], h, h2);
+        debug_assert!(at + nbrs.len() <= terms.f.len());
+        let l = Lanes::new(pos[i], c.h, c.h2);
         let zero = _mm512_setzero_ps();
+        let (vinv, floor) = (_mm512_set1_ps(c.inv_q_dq), _mm512_set1_ps(1e-9));
         let (mut w, mut gx, mut gy, mut gz, mut g2) = (zero, zero, zero, zero, zero);
-        for chunk in nbrs.chunks(16) {
+        for (n, chunk) in nbrs.chunks(16).enumerate() {
             // SAFETY: the function's contract.
             let (live, _, d) = unsafe { l.load(pos, chunk) };
             w = _mm512_add_ps(w, l.poly6(live, &d));
@@ -308,6 +342,24 @@ pub(crate) mod avx512 {
             gy = _mm512_fmadd_ps(f, d.y, gy);
             gz = _mm512_fmadd_ps(f, d.z, gz);
             g2 = _mm512_fmadd_ps(hr2, hr2, g2);
+            let k = at + 16 * n;
+            // SAFETY: `live` covers the chunk's pairs, `k..k + chunk.len()` of `terms`.
+            unsafe {
+                _mm512_mask_storeu_ps(terms.f.as_mut_ptr().add(k), live, f);
+                _mm512_mask_storeu_ps(terms.d[0].as_mut_ptr().add(k), live, d.x);
+                _mm512_mask_storeu_ps(terms.d[1].as_mut_ptr().add(k), live, d.y);
+                _mm512_mask_storeu_ps(terms.d[2].as_mut_ptr().add(k), live, d.z);
+                if TENSILE {
+                    let q = _mm512_sub_ps(l.h2, d.r2);
+                    let x = _mm512_max_ps(
+                        _mm512_mul_ps(_mm512_mul_ps(_mm512_mul_ps(q, q), q), vinv),
+                        floor,
+                    );
+                    let x2 = _mm512_mul_ps(x, x);
+                    let t = _mm512_mul_ps(x2, x2);
+                    _mm512_mask_storeu_ps(terms.t.as_mut_ptr().add(k), live, t);
+                }
+            }
         }
         LambdaSums {
             w: _mm512_reduce_add_ps(w),
@@ -316,47 +368,51 @@ pub(crate) mod avx512 {
         }
     }
 
-    /// [`super::correction_sum`], 16 lanes at a time (`s_corr` exponent 4 only).
+    /// [`super::correction_sum`] (`s_corr` exponent 4 only), 16 lanes at a time, from
+    /// the pair terms [`lambda_sums`] kept at these positions.
     ///
     /// # Safety
-    /// As [`lambda_sums`]; `lambda.len() == pos.len()`.
+    /// The CPU must support AVX-512F; every index in `nbrs` must be `< lambda.len()`;
+    /// `terms[at..at + nbrs.len()]` must have been filled by [`lambda_sums`] for the same
+    /// particle and positions (with the same `TENSILE`).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn correction_sum<const TENSILE: bool>(
-        pos: &[Vec3A],
         lambda: &[f32],
         i: usize,
         nbrs: &[u32],
         c: &Correction,
+        terms: &PairTerms,
+        at: usize,
     ) -> Vec3A {
-        let l = Lanes::new(pos[i], c.h, c.h2);
+        debug_assert!(at + nbrs.len() <= terms.f.len());
         let zero = _mm512_setzero_ps();
-        let (vk, vinv, floor) = (
-            _mm512_set1_ps(c.k),
-            _mm512_set1_ps(c.inv_q_dq),
-            _mm512_set1_ps(1e-9),
-        );
-        let vh2 = _mm512_set1_ps(c.h2);
+        let vk = _mm512_set1_ps(c.k);
         let li = _mm512_set1_ps(lambda[i]);
         let (mut px, mut py, mut pz) = (zero, zero, zero);
-        for chunk in nbrs.chunks(16) {
-            // SAFETY: the function's contract.
-            let (live, idx, d) = unsafe { l.load(pos, chunk) };
-            let lj = unsafe { gather_f32(lambda.as_ptr(), idx, live) };
-            let mut coeff = _mm512_add_ps(li, lj);
-            if TENSILE {
-                let q = _mm512_sub_ps(vh2, d.r2);
-                let x = _mm512_max_ps(
-                    _mm512_mul_ps(_mm512_mul_ps(_mm512_mul_ps(q, q), q), vinv),
-                    floor,
-                );
-                let x2 = _mm512_mul_ps(x, x);
-                coeff = _mm512_fnmadd_ps(vk, _mm512_mul_ps(x2, x2), coeff);
+        for (n, chunk) in nbrs.chunks(16).enumerate() {
+            let live: __mmask16 = if chunk.len() >= 16 {
+                0xFFFF
+            } else {
+                ((1u32 << chunk.len()) - 1) as u16
+            };
+            let k = at + 16 * n;
+            // SAFETY: the function's contract; `live` covers exactly the chunk.
+            unsafe {
+                let idx = _mm512_maskz_loadu_epi32(live, chunk.as_ptr() as *const i32);
+                let lj = gather_f32(lambda.as_ptr(), idx, live);
+                let mut coeff = _mm512_add_ps(li, lj);
+                if TENSILE {
+                    let t = _mm512_maskz_loadu_ps(live, terms.t.as_ptr().add(k));
+                    coeff = _mm512_fnmadd_ps(vk, t, coeff);
+                }
+                let f = _mm512_mul_ps(coeff, _mm512_maskz_loadu_ps(live, terms.f.as_ptr().add(k)));
+                let dx = _mm512_maskz_loadu_ps(live, terms.d[0].as_ptr().add(k));
+                let dy = _mm512_maskz_loadu_ps(live, terms.d[1].as_ptr().add(k));
+                let dz = _mm512_maskz_loadu_ps(live, terms.d[2].as_ptr().add(k));
+                px = _mm512_fmadd_ps(f, dx, px);
+                py = _mm512_fmadd_ps(f, dy, py);
+                pz = _mm512_fmadd_ps(f, dz, pz);
             }
-            let (f, _) = l.spiky(live, &d);
-            let f = _mm512_mul_ps(coeff, f);
-            px = _mm512_fmadd_ps(f, d.x, px);
-            py = _mm512_fmadd_ps(f, d.y, py);
-            pz = _mm512_fmadd_ps(f, d.z, pz);
         }
         reduce3(px, py, pz)
     }

@@ -148,14 +148,22 @@ impl World {
         mark(&mut times.solve);
         self.update_velocities();
         mark(&mut times.velocity);
-        if self.params.vorticity.enabled {
-            self.apply_vorticity();
-            mark(&mut times.vorticity);
+        match (self.params.vorticity.enabled, self.params.viscosity.enabled) {
+            (true, true) => {
+                self.apply_vorticity::<true>();
+                mark(&mut times.vorticity);
+            }
+            (true, false) => {
+                self.apply_vorticity::<false>();
+                mark(&mut times.vorticity);
+            }
+            (false, true) => {
+                self.apply_viscosity();
+                mark(&mut times.viscosity);
+            }
+            (false, false) => {}
         }
-        if self.params.viscosity.enabled {
-            self.apply_viscosity();
-            mark(&mut times.viscosity);
-        } else if last {
+        if !self.params.viscosity.enabled && last {
             self.measure_density();
         }
         self.commit();
@@ -287,6 +295,27 @@ impl World {
         done
     }
 
+    /// Whether the AVX-512 correction runs (it has `s_corr` with exponent 4 only), and so
+    /// whether the λ pass keeps the pair terms for it.
+    fn correction_lanes(&self) -> bool {
+        self.derived.path == Path::Avx512
+            && (!self.params.tensile.enabled || self.params.tensile.n == 4)
+    }
+
+    /// The kernel and `s_corr` constants of the position correction.
+    fn correction(&self) -> simd::Correction {
+        let k = self.derived.kernels;
+        let te = &self.params.tensile;
+        // s_corr = −k (W(r)/W(Δq))ⁿ = −k ((h² − r²)³ / (h² − Δq²)³)ⁿ
+        let dq2 = (te.delta_q * k.h).powi(2);
+        simd::Correction {
+            h: k.h,
+            h2: k.h2,
+            k: te.k,
+            inv_q_dq: 1.0 / (k.h2 - dq2).powi(3),
+        }
+    }
+
     /// `ρ_i`, `C_i` and `λ_i = −C_i / (Σ_k |∇_k C_i|² + ε)` for every particle.
     fn compute_lambda(&mut self) {
         let d = self.derived;
@@ -296,65 +325,114 @@ impl World {
             self.params.solver.relaxation,
             -self.params.solver.tension_limit,
         );
-        let s = &mut self.scratch;
-        let pred = &s.pred;
         // The kernels' constants are factored out of the sums (see `LambdaSums`).
         let rho_scale = d.mass * k.poly6_coefficient();
         let grad_scale = d.volume * k.spiky_grad_coefficient();
         let w_self = k.h2 * k.h2 * k.h2;
+        let finish = |sums: simd::LambdaSums, lambda: &mut f32, density: &mut f32| {
+            let rho = rho_scale * (w_self + sums.w);
+            let c = (rho / rho0 - 1.0).max(c_min);
+            let grad2 = grad_scale * grad_scale * (sums.grad2 + sums.grad.length_squared());
+            *lambda = -c / (grad2 + eps);
+            *density = rho;
+        };
+        #[cfg(target_arch = "x86_64")]
+        if d.path == Path::Avx512 {
+            if self.correction_lanes() && self.params.tensile.enabled {
+                self.lambda_lanes::<true>(finish);
+            } else {
+                self.lambda_lanes::<false>(finish);
+            }
+            return;
+        }
+        let s = &mut self.scratch;
+        let pred = &s.pred;
         per_particle2(
             self.grid.blocks(),
             &mut s.lambda,
             &mut s.density,
             |i, nbrs, lambda, density| {
-                let sums = match d.path {
-                    #[cfg(target_arch = "x86_64")]
-                    // SAFETY: the path was detected on this CPU; neighbour indices come from
-                    // the grid and are below `pred.len()`.
-                    Path::Avx512 => unsafe { simd::avx512::lambda_sums(pred, i, nbrs, k.h, k.h2) },
-                    _ => simd::lambda_sums(pred, i, nbrs, k.h, k.h2),
-                };
-                let rho = rho_scale * (w_self + sums.w);
-                let c = (rho / rho0 - 1.0).max(c_min);
-                let grad2 = grad_scale * grad_scale * (sums.grad2 + sums.grad.length_squared());
-                *lambda = -c / (grad2 + eps);
-                *density = rho;
+                finish(simd::lambda_sums(pred, i, nbrs, k.h, k.h2), lambda, density);
             },
         );
+    }
+
+    /// The AVX-512 λ pass, keeping each block's pair terms for the correction (the
+    /// `s_corr` ratio too when `TENSILE`).
+    #[cfg(target_arch = "x86_64")]
+    fn lambda_lanes<const TENSILE: bool>(
+        &mut self,
+        finish: impl Fn(simd::LambdaSums, &mut f32, &mut f32) + Sync,
+    ) {
+        let corr = self.correction();
+        let blocks = self.grid.blocks();
+        let s = &mut self.scratch;
+        s.pairs.resize_with(blocks.len(), Default::default);
+        let pred = &s.pred;
+        s.lambda
+            .par_chunks_mut(BLOCK)
+            .zip(s.density.par_chunks_mut(BLOCK))
+            .zip(blocks.par_iter().zip(s.pairs.par_iter_mut()))
+            .enumerate()
+            .for_each(|(b, ((lambda, density), (block, terms)))| {
+                terms.resize(block.pairs(), TENSILE);
+                for (k, (lambda, density)) in lambda.iter_mut().zip(density).enumerate() {
+                    // SAFETY: the path was detected on this CPU; neighbour indices come
+                    // from the grid; `terms` was sized to the block's list.
+                    let sums = unsafe {
+                        simd::avx512::lambda_sums::<TENSILE>(
+                            pred,
+                            b * BLOCK + k,
+                            block.of(k),
+                            &corr,
+                            terms,
+                            block.offset(k),
+                        )
+                    };
+                    finish(sums, lambda, density);
+                }
+            });
     }
 
     /// `Δp_i = (m/ρ0) Σ_j (λ_i + λ_j + s_corr) ∇W_spiky`, stopped at the walls.
     fn apply_corrections<const TENSILE: bool>(&mut self) {
         let d = self.derived;
-        let k = d.kernels;
-        let te = &self.params.tensile;
-        // s_corr = −k (W(r)/W(Δq))ⁿ = −k ((h² − r²)³ / (h² − Δq²)³)ⁿ
-        let dq2 = (te.delta_q * k.h).powi(2);
-        let corr = simd::Correction {
-            h: k.h,
-            h2: k.h2,
-            k: te.k,
-            inv_q_dq: 1.0 / (k.h2 - dq2).powi(3),
-        };
-        let n = te.n;
-        let lanes = d.path == Path::Avx512 && (!TENSILE || n == 4);
-        let scale = d.volume * k.spiky_grad_coefficient();
+        let corr = self.correction();
+        let n = self.params.tensile.n;
+        let lanes = self.correction_lanes();
+        let scale = d.volume * d.kernels.spiky_grad_coefficient();
+        let blocks = self.grid.blocks();
         let s = &mut self.scratch;
-        let (pred, lambda) = (&s.pred, &s.lambda);
-        per_particle(self.grid.blocks(), &mut s.pred_next, |i, nbrs, out| {
-            let dp = if lanes {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: as in `compute_lambda`; `lambda` has one entry per particle.
-                unsafe {
-                    simd::avx512::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr)
+        let (pred, lambda, pairs) = (&s.pred, &s.lambda, &s.pairs);
+        s.pred_next
+            .par_chunks_mut(BLOCK)
+            .zip(blocks.par_iter())
+            .enumerate()
+            .for_each(|(b, (out, block))| {
+                for (k, out) in out.iter_mut().enumerate() {
+                    let (i, nbrs) = (b * BLOCK + k, block.of(k));
+                    let dp = if lanes {
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: the λ pass of this iteration kept this block's terms
+                        // (`correction_lanes`), with the same `TENSILE`.
+                        unsafe {
+                            simd::avx512::correction_sum::<TENSILE>(
+                                lambda,
+                                i,
+                                nbrs,
+                                &corr,
+                                &pairs[b],
+                                block.offset(k),
+                            )
+                        }
+                        #[cfg(not(target_arch = "x86_64"))]
+                        unreachable!()
+                    } else {
+                        simd::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr, n)
+                    };
+                    *out = d.basin.clamp(pred[i] + scale * dp);
                 }
-                #[cfg(not(target_arch = "x86_64"))]
-                unreachable!()
-            } else {
-                simd::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr, n)
-            };
-            *out = d.basin.clamp(pred[i] + scale * dp);
-        });
+            });
         std::mem::swap(&mut s.pred, &mut s.pred_next);
     }
 
@@ -370,33 +448,51 @@ impl World {
             .for_each(|(v, (&pred, &x))| *v = d.basin.reflect(pred, (pred - x) * inv_dt));
     }
 
-    /// Vorticity confinement: `ω_i`, then `v_i += dt ε (N × ω_i)`.
-    fn apply_vorticity(&mut self) {
+    /// Vorticity confinement: `ω_i`, then `v_i += dt ε (N × ω_i)`. With `XSPH`, the first
+    /// pass also takes the XSPH sums and the density at the final positions (as
+    /// [`World::apply_viscosity`] would, from the same velocities), and the second applies
+    /// both effects: `v_i += c Σ_j V (v_j − v_i) W_ij + dt ε (N × ω_i)`.
+    fn apply_vorticity<const XSPH: bool>(&mut self) {
         let d = self.derived;
         let k = d.kernels;
         let eps = self.params.vorticity.epsilon;
         let scale = d.volume * k.spiky_grad_coefficient();
+        let c = self.params.viscosity.c * d.volume * k.poly6_coefficient();
+        let rho_scale = d.mass * k.poly6_coefficient();
+        let w_self = k.h2 * k.h2 * k.h2;
         let s = &mut self.scratch;
         let blocks = self.grid.blocks();
         let (pred, vel) = (&s.pred, &self.particles.vel);
-        per_particle2(
-            blocks,
-            &mut s.omega,
-            &mut s.omega_len,
-            |i, nbrs, omega, len| {
-                let sum = match d.path {
-                    #[cfg(target_arch = "x86_64")]
-                    // SAFETY: the path was detected on this CPU; indices come from the grid.
-                    Path::Avx512 => unsafe {
-                        vorticity::avx512::curl_sum(pred, vel, i, nbrs, k.h, k.h2)
-                    },
-                    _ => vorticity::curl_sum(pred, vel, i, nbrs, k.h, k.h2),
-                };
-                *omega = scale * sum;
-                *len = omega.length();
-            },
-        );
-        let (omega, omega_len) = (&s.omega, &s.omega_len);
+        s.omega
+            .par_chunks_mut(BLOCK)
+            .zip(s.omega_len.par_chunks_mut(BLOCK))
+            .zip(
+                s.xsph
+                    .par_chunks_mut(BLOCK)
+                    .zip(s.density.par_chunks_mut(BLOCK)),
+            )
+            .zip(blocks.par_iter())
+            .enumerate()
+            .for_each(|(b, (((omega, len), (dv, rho)), block))| {
+                for n in 0..omega.len() {
+                    let (i, nbrs) = (b * BLOCK + n, block.of(n));
+                    let sums = match d.path {
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: the path was detected on this CPU; indices come from the grid.
+                        Path::Avx512 => unsafe {
+                            vorticity::avx512::curl_sum::<XSPH>(pred, vel, i, nbrs, k.h, k.h2)
+                        },
+                        _ => vorticity::curl_sum::<XSPH>(pred, vel, i, nbrs, k.h, k.h2),
+                    };
+                    omega[n] = scale * sums.omega;
+                    len[n] = omega[n].length();
+                    if XSPH {
+                        dv[n] = c * sums.dv;
+                        rho[n] = rho_scale * (w_self + sums.w);
+                    }
+                }
+            });
+        let (omega, omega_len, xsph) = (&s.omega, &s.omega_len, &s.xsph);
         per_particle(blocks, &mut s.vel_next, |i, nbrs, v| {
             let sum = match d.path {
                 #[cfg(target_arch = "x86_64")]
@@ -406,7 +502,11 @@ impl World {
                 },
                 _ => vorticity::eta_sum(pred, omega_len, i, nbrs, k.h, k.h2),
             };
-            *v = vel[i] + d.dt * vorticity::confinement(eps, scale * sum, omega[i]);
+            let mut vi = vel[i];
+            if XSPH {
+                vi += xsph[i];
+            }
+            *v = vi + d.dt * vorticity::confinement(eps, scale * sum, omega[i]);
         });
         std::mem::swap(&mut self.particles.vel, &mut s.vel_next);
     }

@@ -29,23 +29,51 @@ fn for_each_spiky(
     }
 }
 
-/// Raw curl sum: `Σ_j (h − r)²/r · (x_i − x_j) × (v_j − v_i)`. Times `V · (−45/(π h⁶))`
-/// it is `ω_i = Σ_j V (v_j − v_i) × ∇_{x_j} W_ij = Σ_j V ∇_i W_ij × (v_j − v_i)`.
+/// The raw sums of the first velocity pass over one particle's neighbours.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct CurlSums {
+    /// `Σ_j (h − r)²/r · (x_i − x_j) × (v_j − v_i)`. Times `V · (−45/(π h⁶))` it is
+    /// `ω_i = Σ_j V (v_j − v_i) × ∇_{x_j} W_ij = Σ_j V ∇_i W_ij × (v_j − v_i)`.
+    pub omega: Vec3A,
+    /// With XSPH fused in: [`super::viscosity::xsph_sum`]'s `Σ (h² − r²)³ (v_j − v_i)`.
+    pub dv: Vec3A,
+    /// With XSPH fused in: `Σ (h² − r²)³`, self excluded.
+    pub w: f32,
+}
+
+/// Raw curl sum, and with `XSPH` the raw XSPH sums too, from the same neighbour loads:
+/// both read the velocities the constraint solve left, so one pass serves both effects.
 #[inline(always)]
-pub(super) fn curl_sum(
+pub(super) fn curl_sum<const XSPH: bool>(
     pos: &[Vec3A],
     vel: &[Vec3A],
     i: usize,
     nbrs: &[u32],
     h: f32,
     h2: f32,
-) -> Vec3A {
-    let vi = vel[i];
-    let mut omega = Vec3A::ZERO;
-    for_each_spiky(pos, i, nbrs, h, h2, |j, f, d| {
-        omega += (f * d).cross(vel[j] - vi)
-    });
-    omega
+) -> CurlSums {
+    let (xi, vi) = (pos[i], vel[i]);
+    let mut s = CurlSums::default();
+    for &j in nbrs {
+        let j = j as usize;
+        let d = xi - pos[j];
+        let r2 = d.length_squared();
+        if r2 < h2 {
+            let u = vel[j] - vi;
+            if XSPH {
+                let q = h2 - r2;
+                let w = q * q * q;
+                s.w += w;
+                s.dv += w * u;
+            }
+            if r2 > 0.0 {
+                let r = r2.sqrt();
+                let hr = h - r;
+                s.omega += (hr * hr / r * d).cross(u);
+            }
+        }
+    }
+    s
 }
 
 /// Raw gradient of `|ω|`: `Σ_j (|ω_j| − |ω_i|) (h − r)²/r · (x_i − x_j)`, the difference
@@ -85,6 +113,7 @@ pub(super) mod avx512 {
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
+    use super::CurlSums;
     use crate::sim::simd::avx512::{Lanes, gather_f32, gather_xyz, reduce3};
 
     /// [`super::curl_sum`], 16 lanes at a time.
@@ -93,14 +122,14 @@ pub(super) mod avx512 {
     /// The CPU must support AVX-512F; every index in `nbrs` must be below `pos.len()`
     /// and `vel.len()`.
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn curl_sum(
+    pub unsafe fn curl_sum<const XSPH: bool>(
         pos: &[Vec3A],
         vel: &[Vec3A],
         i: usize,
         nbrs: &[u32],
         h: f32,
         h2: f32,
-    ) -> Vec3A {
+    ) -> CurlSums {
         let l = Lanes::new(pos[i], h, h2);
         let vi = vel[i];
         let (vix, viy, viz) = (
@@ -110,6 +139,7 @@ pub(super) mod avx512 {
         );
         let zero = _mm512_setzero_ps();
         let (mut ox, mut oy, mut oz) = (zero, zero, zero);
+        let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
             // SAFETY: as the function's contract.
             let (live, idx, d) = unsafe { l.load(pos, chunk) };
@@ -129,8 +159,23 @@ pub(super) mod avx512 {
             ox = _mm512_add_ps(ox, _mm512_fmsub_ps(gy, uz, _mm512_mul_ps(gz, uy)));
             oy = _mm512_add_ps(oy, _mm512_fmsub_ps(gz, ux, _mm512_mul_ps(gx, uz)));
             oz = _mm512_add_ps(oz, _mm512_fmsub_ps(gx, uy, _mm512_mul_ps(gy, ux)));
+            if XSPH {
+                let w = l.poly6(live, &d);
+                ws = _mm512_add_ps(ws, w);
+                ax = _mm512_fmadd_ps(w, ux, ax);
+                ay = _mm512_fmadd_ps(w, uy, ay);
+                az = _mm512_fmadd_ps(w, uz, az);
+            }
         }
-        reduce3(ox, oy, oz)
+        CurlSums {
+            omega: reduce3(ox, oy, oz),
+            dv: if XSPH {
+                reduce3(ax, ay, az)
+            } else {
+                Vec3A::ZERO
+            },
+            w: if XSPH { _mm512_reduce_add_ps(ws) } else { 0.0 },
+        }
     }
 
     /// [`super::eta_sum`], 16 lanes at a time.
