@@ -50,6 +50,11 @@ impl Frame {
 
     /// Simulated time, ns.
     pub fn sim_time_ns(&self) -> u64 {
-        (self.diagnostics.time * 1e9).round() as u64
+        sim_time_ns(&self.diagnostics)
     }
+}
+
+/// Simulated time at the end of the step `d` describes, ns (the stamp every sink uses).
+pub fn sim_time_ns(d: &StepDiagnostics) -> u64 {
+    (d.time * 1e9).round() as u64
 }

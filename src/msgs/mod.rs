@@ -233,6 +233,32 @@ pub struct DensityDiagnostics {
     pub rejected_inputs: u32,
 }
 
+impl From<&crate::sim::StepDiagnostics> for DensityDiagnostics {
+    /// Every field a step's diagnostics give; the header's stamp is the simulation time
+    /// and its `frame_id` empty. `real_time_factor` and `rejected_inputs` are the node's,
+    /// not the step's: 0 here, for the caller to fill.
+    fn from(d: &crate::sim::StepDiagnostics) -> Self {
+        Self {
+            header: Header {
+                stamp: Time::from_nanos(crate::frame::sim_time_ns(d)),
+                frame_id: String::new(),
+            },
+            step: d.step,
+            particle_count: d.particles,
+            rest_density: d.rest_density,
+            mean_density: d.mean_density,
+            max_density: d.max_density,
+            mean_error: d.mean_error,
+            max_error: d.max_error,
+            solver_iterations: d.iterations,
+            pump_speed: d.pump_speed,
+            step_time: d.step_time.as_secs_f32(),
+            real_time_factor: 0.0,
+            rejected_inputs: 0,
+        }
+    }
+}
+
 /// `diagnostic_msgs/msg/KeyValue`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct KeyValue {

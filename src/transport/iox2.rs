@@ -30,7 +30,7 @@ use iceoryx2::prelude::*;
 use crate::config::NodeConfig;
 use crate::frame::{Frame, Particle};
 use crate::node::{Inbox, Sink, SinkError, Status, inputs};
-use crate::sim::World;
+use crate::sim::{StepDiagnostics, World};
 
 /// Version of the payload layouts below; bumped on any change to them.
 pub const LAYOUT_VERSION: u32 = 1;
@@ -123,6 +123,29 @@ pub struct Note {
     pub duration: f32,
     /// Zero.
     pub reserved: u32,
+}
+
+impl From<&StepDiagnostics> for Density {
+    /// Every field a step's diagnostics give. `real_time_factor` and `rejected_inputs`
+    /// are the node's, not the step's: 0 here, for the caller to fill.
+    fn from(d: &StepDiagnostics) -> Self {
+        Self {
+            step: d.step,
+            sim_time_ns: crate::frame::sim_time_ns(d),
+            particle_count: d.particles,
+            rest_density: d.rest_density,
+            mean_density: d.mean_density,
+            max_density: d.max_density,
+            mean_error: d.mean_error,
+            max_error: d.max_error,
+            solver_iterations: d.iterations,
+            pump_speed: d.pump_speed,
+            step_time: d.step_time.as_secs_f32(),
+            real_time_factor: 0.0,
+            rejected_inputs: 0,
+            reserved: 0,
+        }
+    }
 }
 
 const _: () = {
@@ -343,20 +366,9 @@ impl Iox2Sink {
             .send()
             .map_err(|e| format!("send particles: {e:?}"))?;
         let density = Density {
-            step: d.step,
-            sim_time_ns: frame.sim_time_ns(),
-            particle_count: d.particles,
-            rest_density: d.rest_density,
-            mean_density: d.mean_density,
-            max_density: d.max_density,
-            mean_error: d.mean_error,
-            max_error: d.max_error,
-            solver_iterations: d.iterations,
-            pump_speed: d.pump_speed,
-            step_time: d.step_time.as_secs_f32(),
             real_time_factor: status.real_time_factor,
             rejected_inputs: status.rejected_inputs,
-            reserved: 0,
+            ..Density::from(d)
         };
         self.density
             .send_copy(density)

@@ -425,21 +425,11 @@ pub fn point_cloud(particles: &[Particle], decimation: usize, header: Header) ->
 
 /// `/fountain/density` for a frame.
 pub fn density_message(frame: &Frame, status: &Status, header: Header) -> DensityDiagnostics {
-    let d = &frame.diagnostics;
     DensityDiagnostics {
         header,
-        step: d.step,
-        particle_count: d.particles,
-        rest_density: d.rest_density,
-        mean_density: d.mean_density,
-        max_density: d.max_density,
-        mean_error: d.mean_error,
-        max_error: d.max_error,
-        solver_iterations: d.iterations,
-        pump_speed: d.pump_speed,
-        step_time: d.step_time.as_secs_f32(),
         real_time_factor: status.real_time_factor,
         rejected_inputs: status.rejected_inputs,
+        ..DensityDiagnostics::from(&frame.diagnostics)
     }
 }
 
