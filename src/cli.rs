@@ -40,6 +40,27 @@ pub struct NotesArgs {
     /// Print the notes as JSON lines, as fast as possible, instead of publishing them.
     #[arg(long, global = true)]
     pub dry_run: bool,
+    /// Where to publish: `ros2` (/fountain/note), `iox2` (fountain/note, shared memory),
+    /// or both (`ros2,iox2`).
+    #[arg(
+        long,
+        global = true,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "ros2"
+    )]
+    pub transport: Vec<NoteTransportArg>,
+    /// The node's iox2.prefix: notes go on `<prefix>/note` (with `--transport iox2`).
+    #[arg(long, global = true, value_name = "PREFIX")]
+    pub iox2_prefix: Option<String>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum NoteTransportArg {
+    /// ROS 2 topic `/fountain/note`.
+    Ros2,
+    /// iceoryx2 service `fountain/note`.
+    Iox2,
 }
 
 #[derive(Debug, Subcommand)]

@@ -902,7 +902,27 @@ fn notes(args: NotesArgs) -> Result<()> {
             std::io::stdout().lock(),
         )))
     } else {
-        music::sink::publisher()?
+        // The publishers say whom they found (or warn that nobody listens).
+        env_logger::Builder::from_env(
+            env_logger::Env::default().default_filter_or("warn,rustdds=error,fountain=info"),
+        )
+        .init();
+        let mut config = fountain::config::NodeConfig::default();
+        if let Some(p) = &args.iox2_prefix {
+            config.iox2.prefix = p.clone();
+        }
+        config
+            .validate(std::path::Path::new("(command line)"))
+            .context("invalid --iox2-prefix")?;
+        let transports: Vec<_> = args
+            .transport
+            .iter()
+            .map(|t| match t {
+                cli::NoteTransportArg::Ros2 => music::NoteTransport::Ros2,
+                cli::NoteTransportArg::Iox2 => music::NoteTransport::Iox2,
+            })
+            .collect();
+        music::sink::publisher(&config, &transports)?
     };
     let result = play(args.source, sink.as_mut());
     let finished = sink.finish();

@@ -1,9 +1,8 @@
 //! Where the notes of `fountain notes` go: printed as JSON lines (`--dry-run`), or
-//! published in real time on `/fountain/note` over ROS 2
-//! ([`Ros2NoteSink`](crate::transport::ros2_notes::Ros2NoteSink) under [`Paced`]).
-//!
-//! Not built yet: the iceoryx2 note publisher (`fountain/note`); the iceoryx2 transport
-//! is being written separately, and [`publisher`] is where it will plug in.
+//! published in real time ([`Paced`]) on `/fountain/note` over ROS 2
+//! ([`Ros2NoteSink`](crate::transport::ros2_notes::Ros2NoteSink)), on `fountain/note`
+//! over iceoryx2 ([`Iox2NoteSink`](crate::transport::iox2_notes::Iox2NoteSink)), or on
+//! both ([`Fanout`]).
 
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -34,6 +33,15 @@ pub trait NoteSink {
     fn send(&mut self, note: &Note) -> Result<(), SinkError>;
     /// Flushes whatever is buffered; called once after the last note.
     fn finish(&mut self) -> Result<(), SinkError>;
+}
+
+impl<S: NoteSink + ?Sized> NoteSink for Box<S> {
+    fn send(&mut self, note: &Note) -> Result<(), SinkError> {
+        (**self).send(note)
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        (**self).finish()
+    }
 }
 
 /// `--dry-run`: one JSON object a line, `{"time": s, "pitch": p, "loudness": l,
@@ -128,16 +136,69 @@ impl<S: NoteSink, C: WallClock> NoteSink for Paced<S, C> {
     }
 }
 
-/// Opens the real-time publisher: [`Paced`] over the ROS 2 note publisher on the default
-/// node's note topic (`/fountain/note`, `ROS_DOMAIN_ID`, 127.0.0.1 only), after waiting up
-/// to [`DEFAULT_MATCH_WAIT`](crate::transport::ros2_notes::DEFAULT_MATCH_WAIT) for the
-/// node to subscribe. The iceoryx2 note publisher is not built yet (see the module doc).
-pub fn publisher() -> Result<Box<dyn NoteSink>, SinkError> {
+/// A transport `fountain notes` publishes on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoteTransport {
+    /// `/<ros2.namespace>/<ros2.name>/note` (default `/fountain/note`), `ROS_DOMAIN_ID`,
+    /// 127.0.0.1 only.
+    Ros2,
+    /// `<iox2.prefix>/note` (default `fountain/note`), iceoryx2 shared memory.
+    Iox2,
+}
+
+/// Every note to each of several sinks, in order; the first failure stops it.
+pub struct Fanout(pub Vec<Box<dyn NoteSink>>);
+
+impl NoteSink for Fanout {
+    fn send(&mut self, note: &Note) -> Result<(), SinkError> {
+        self.0.iter_mut().try_for_each(|s| s.send(note))
+    }
+
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.0.iter_mut().try_for_each(|s| s.finish())
+    }
+}
+
+/// Opens the real-time publisher: [`Paced`] over a publisher on the note topic or service
+/// of the node `config` describes, for each of `transports` (one [`Fanout`] when more
+/// than one), each after waiting up to
+/// [`DEFAULT_MATCH_WAIT`](crate::transport::ros2_notes::DEFAULT_MATCH_WAIT) for the node
+/// to subscribe.
+pub fn publisher(
+    config: &crate::config::NodeConfig,
+    transports: &[NoteTransport],
+) -> Result<Box<dyn NoteSink>, SinkError> {
+    use crate::transport::iox2_notes::Iox2NoteSink;
     use crate::transport::ros2_notes::{DEFAULT_MATCH_WAIT, Ros2NoteSink};
-    let config = crate::config::NodeConfig::default();
-    let ros2 = Ros2NoteSink::create(&config, DEFAULT_MATCH_WAIT)
-        .map_err(|e| SinkError::Transport(e.to_string()))?;
-    Ok(Box::new(Paced::new(ros2, SystemClock::default())))
+    let mut sinks: Vec<Box<dyn NoteSink>> = Vec::new();
+    let mut seen = Vec::new();
+    for t in transports {
+        if seen.contains(t) {
+            continue;
+        }
+        seen.push(*t);
+        let sink: Box<dyn NoteSink> = match t {
+            NoteTransport::Ros2 => Box::new(
+                Ros2NoteSink::create(config, DEFAULT_MATCH_WAIT)
+                    .map_err(|e| SinkError::Transport(e.to_string()))?,
+            ),
+            NoteTransport::Iox2 => Box::new(
+                Iox2NoteSink::create(config, DEFAULT_MATCH_WAIT)
+                    .map_err(|e| SinkError::Transport(e.to_string()))?,
+            ),
+        };
+        sinks.push(sink);
+    }
+    let inner: Box<dyn NoteSink> = match sinks.len() {
+        0 => {
+            return Err(SinkError::Transport(
+                "no transport to publish the notes on".into(),
+            ));
+        }
+        1 => sinks.pop().expect("one sink"),
+        _ => Box::new(Fanout(sinks)),
+    };
+    Ok(Box::new(Paced::new(inner, SystemClock::default())))
 }
 
 #[cfg(test)]

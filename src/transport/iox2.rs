@@ -8,7 +8,9 @@
 //! - `P/density`: publish-subscribe, one [`Density`] per step.
 //! - `P/frame_ready`: event; notified after both samples of a step are sent, so a
 //!   reader blocks on a WaitSet (or listener) instead of polling.
-//! - `P/pump` ([`PumpCommand`]) and `P/note` ([`Note`]): publish-subscribe inputs.
+//! - `P/pump` ([`PumpCommand`]) and `P/note` ([`Note`]): publish-subscribe inputs
+//!   (`fountain notes --transport iox2` publishes on `P/note`:
+//!   [`Iox2NoteSink`](super::iox2_notes::Iox2NoteSink)).
 //!
 //! A slow reader never blocks the node: the output services use safe overflow, so a
 //! reader whose queue is full loses its oldest frame. `FrameHeader::step` increases by
@@ -26,8 +28,10 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::config::NodeConfig;
+use crate::config::node::Iox2Config;
 use crate::frame::{Frame, Particle};
 use crate::node::{Inbox, Sink, SinkError, Status, inputs};
 use crate::sim::{StepDiagnostics, World};
@@ -206,6 +210,23 @@ fn service_name(s: &str) -> Result<ServiceName, Iox2Error> {
     ServiceName::new(s).map_err(|e| err(format!("use service name {s:?}"))(&e))
 }
 
+/// Opens (or creates) the note input service `name` with the node's settings, so the
+/// node and a note publisher ([`Iox2NoteSink`](super::iox2_notes::Iox2NoteSink)) agree
+/// on it whichever comes first.
+pub fn note_service(
+    node: &Node<ipc::Service>,
+    name: &str,
+    config: &Iox2Config,
+) -> Result<PubSubFactory<ipc::Service, Note, ()>, Iox2Error> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<Note>()
+        .max_publishers(config.max_writers)
+        .subscriber_max_buffer_size(16)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| err(format!("open service {name}"))(&e))
+}
+
 /// Removes the stale resources of every dead iceoryx2 node (of any process) this
 /// process may remove. Returns (cleaned, failed).
 pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
@@ -304,14 +325,7 @@ impl Iox2Sink {
             .subscriber_builder()
             .create()
             .map_err(|e| err(format!("subscribe to {}", names.pump))(&e))?;
-        let note = node
-            .service_builder(&service_name(&names.note)?)
-            .publish_subscribe::<Note>()
-            .max_publishers(c.max_writers)
-            .subscriber_max_buffer_size(16)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| err(open(&names.note))(&e))?
+        let note = note_service(&node, &names.note, c)?
             .subscriber_builder()
             .create()
             .map_err(|e| err(format!("subscribe to {}", names.note))(&e))?;

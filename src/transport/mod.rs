@@ -2,6 +2,7 @@
 //! outside world.
 
 pub mod iox2;
+pub mod iox2_notes;
 pub mod mcap;
 pub mod ros2;
 pub mod ros2_notes;

@@ -232,3 +232,44 @@ def test_two_nodes_do_not_mix_and_restart_after_a_crash(procs, node_config):
     h, _ = r1.next_frame(timeout=30)
     assert n1.poll() is None
     assert h.pump_speed == pytest.approx(5.0), "a fresh node, at the scene's speed"
+
+
+def test_fountain_notes_over_iox2_drive_the_pump(procs, node_config, tmp_path):
+    """`fountain notes score --transport iox2` publishes on the node's `<prefix>/note`;
+    the pump in the node's diagnostics follows the notes in order."""
+    p = prefix()
+    start_node(procs, node_config, p)
+    reader = peer.Reader(p)
+    reader.next_frame()  # the node is up and subscribed
+    pitches = [60, 66, 72]
+    score = tmp_path / "scale.toml"
+    score.write_text(
+        "".join(f"[[notes]]\ntime = {i * 2.0}\npitch = {q}\n\n" for i, q in enumerate(pitches))
+    )
+    notes = subprocess.Popen(
+        [
+            str(FOUNTAIN),
+            "notes",
+            "score",
+            str(score),
+            "--transport",
+            "iox2",
+            "--iox2-prefix",
+            p,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    procs.append(notes)
+    speeds = []
+    for q in pitches:
+        # The default [music] mapping (see test_inputs_over_shared_memory_are_validated).
+        want = 4.0 + (q - 48.0) / (84.0 - 48.0) * (14.0 - 4.0)
+        d = wait_density(reader, lambda d: d.pump_speed == pytest.approx(want, rel=1e-5))
+        speeds.append(d.pump_speed)
+        assert d.rejected_inputs == 0
+    _, err = notes.communicate(timeout=30)
+    assert notes.returncode == 0, err
+    assert "1 subscriber" in err, f"the publisher found the node: {err}"
+    assert speeds == sorted(speeds)

@@ -1,0 +1,126 @@
+//! The iceoryx2 note publisher of `fountain notes --transport iox2`: each
+//! [`music::Note`] becomes an [`iox2::Note`] on `<prefix>/note` (default
+//! `fountain/note`), the service the node's iceoryx2 adapter reads its notes from. Pacing
+//! is not done here: [`music::Paced`] holds each note until its time.
+//!
+//! The service keeps no history, so a note sent before the node subscribes is lost: the
+//! publisher first waits (up to [`DEFAULT_MATCH_WAIT`]) for a subscriber. A subscriber
+//! drops what a publisher sent and it had not taken yet when that publisher goes, so the
+//! publisher lingers ([`LINGER`]) after the last note for the node to take it.
+
+use std::time::{Duration, Instant, SystemTime};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+
+use super::iox2::{self, Iox2Error, ServiceNames};
+use crate::config::NodeConfig;
+use crate::music::{self, NoteSink, SinkError};
+
+pub use super::ros2_notes::{DEFAULT_MATCH_WAIT, LINGER};
+
+/// A [`NoteSink`] that publishes every note at once on `<prefix>/note` (wrap it in
+/// [`music::Paced`]).
+pub struct Iox2NoteSink {
+    publisher: Publisher<ipc::Service, iox2::Note, ()>,
+    service: String,
+    sent: u64,
+    // Last: the port must drop before the node that owns it.
+    _node: Node<ipc::Service>,
+}
+
+impl std::fmt::Debug for Iox2NoteSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Iox2NoteSink")
+            .field("service", &self.service)
+            .field("sent", &self.sent)
+            .finish_non_exhaustive()
+    }
+}
+
+fn err(what: String) -> impl FnOnce(&dyn std::fmt::Debug) -> Iox2Error {
+    move |e| Iox2Error {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+impl Iox2NoteSink {
+    /// Opens (or creates, with the node's settings) `<config.iox2.prefix>/note` and a
+    /// publisher on it; waits up to `match_wait` for a subscriber (the node).
+    pub fn create(config: &NodeConfig, match_wait: Duration) -> Result<Self, Iox2Error> {
+        let service = ServiceNames::new(&config.iox2.prefix).note;
+        // Ctrl-C must end `fountain notes` at once; the node removes what a killed
+        // publisher leaves behind.
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("fountain_notes").map_err(|e| err("name the node".into())(&e))?)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err("create the node".into())(&e))?;
+        let factory = iox2::note_service(&node, &service, &config.iox2)?;
+        let publisher = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("publish on {service}"))(&e))?;
+        let start = Instant::now();
+        let subscribers = || factory.dynamic_config().number_of_subscribers();
+        while subscribers() == 0 && start.elapsed() < match_wait {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        match subscribers() {
+            0 => log::warn!(
+                "no subscriber on {service} after {:.1} s: publishing anyway",
+                match_wait.as_secs_f64()
+            ),
+            n => log::info!(
+                "publishing notes on {service} (iceoryx2) to {n} subscriber(s), found in {:.0} ms",
+                start.elapsed().as_secs_f64() * 1e3
+            ),
+        }
+        Ok(Self {
+            publisher,
+            service,
+            sent: 0,
+            _node: node,
+        })
+    }
+
+    /// Notes published so far.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+}
+
+impl NoteSink for Iox2NoteSink {
+    fn send(&mut self, note: &music::Note) -> Result<(), SinkError> {
+        // The one check for notes, before anything leaves the process.
+        music::validate_note(note).map_err(|e| SinkError::Rejected(self.sent, e))?;
+        // As on ROS 2: the stamp is the wall time it is sent.
+        let stamp_ns = SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i64);
+        let msg = iox2::Note {
+            stamp_ns,
+            pitch: note.pitch,
+            loudness: note.loudness,
+            duration: note.duration,
+            reserved: 0,
+        };
+        self.publisher
+            .send_copy(msg)
+            .map_err(|e| SinkError::Publish(format!("{}: {e:?}", self.service)))?;
+        self.sent += 1;
+        log::debug!(
+            "note {} on {}: pitch {}",
+            self.sent,
+            self.service,
+            note.pitch
+        );
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), SinkError> {
+        std::thread::sleep(LINGER);
+        Ok(())
+    }
+}
