@@ -280,7 +280,10 @@ fn notes_with_a_bad_prefix_or_transport_fail_clearly() {
         err
     };
     let err = run(&["--transport", "iox2", "--iox2-prefix", "no spaces here"]);
-    assert!(err.contains("prefix") && err.contains("no spaces here"), "{err}");
+    assert!(
+        err.contains("prefix") && err.contains("no spaces here"),
+        "{err}"
+    );
     let err = run(&["--transport", "pigeon"]);
     assert!(err.contains("pigeon") && err.contains("iox2"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
