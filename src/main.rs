@@ -902,9 +902,13 @@ fn notes(args: NotesArgs) -> Result<()> {
             std::io::stdout().lock(),
         )))
     } else {
-        // The publishers say whom they found (or warn that nobody listens).
+        // The publishers say whom they found (or warn that nobody listens). RustDDS and
+        // ros2-client are quiet: they log errors for the normal wait for a match
+        // (subscription counts of a writer not yet in the graph) and for leaving
+        // multicast groups on loopback.
         env_logger::Builder::from_env(
-            env_logger::Env::default().default_filter_or("warn,rustdds=error,fountain=info"),
+            env_logger::Env::default()
+                .default_filter_or("warn,rustdds=off,ros2_client=off,fountain=info"),
         )
         .init();
         let mut config = fountain::config::NodeConfig::default();
