@@ -28,6 +28,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::config::NodeConfig;
+use crate::config::node::Iox2Config;
 use crate::frame::{Frame, Particle};
 use crate::node::{Inbox, Sink, SinkError, Status, inputs};
 use crate::sim::World;
@@ -190,12 +191,202 @@ pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
     (s.cleanups, s.failed_cleanups)
 }
 
+/// The output ports: `particles`, `density` and `frame_ready`; the node's own, and
+/// `fountain replay`'s.
+pub struct Iox2Outputs {
+    particles: Option<Publisher<ipc::Service, [Particle], FrameHeader>>,
+    density: Option<Publisher<ipc::Service, Density, ()>>,
+    frame_ready: Notifier<ipc::Service>,
+}
+
+impl Iox2Outputs {
+    /// Opens (or creates) `names.particles` (when `particles`, sized for `max_particles`
+    /// at first), `names.density` (when `density`) and `names.frame_ready` on `node`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        names: &ServiceNames,
+        c: &Iox2Config,
+        max_particles: usize,
+        (particles, density): (bool, bool),
+    ) -> Result<Self, Iox2Error> {
+        let open = |n: &str| format!("open service {n}");
+        let particles = if particles {
+            Some(
+                node.service_builder(&service_name(&names.particles)?)
+                    .publish_subscribe::<[Particle]>()
+                    .user_header::<FrameHeader>()
+                    .max_publishers(1)
+                    .max_subscribers(c.max_readers)
+                    .subscriber_max_buffer_size(c.reader_buffer)
+                    .subscriber_max_borrowed_samples(2)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .open_or_create()
+                    .map_err(|e| err(open(&names.particles))(&e))?
+                    .publisher_builder()
+                    .initial_max_slice_len(max_particles.max(1))
+                    // A changed particle count (another scene after a reset) loans a
+                    // bigger segment instead of failing.
+                    .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                    .create()
+                    .map_err(|e| err(format!("publish on {}", names.particles))(&e))?,
+            )
+        } else {
+            None
+        };
+        let density = if density {
+            Some(
+                node.service_builder(&service_name(&names.density)?)
+                    .publish_subscribe::<Density>()
+                    .max_publishers(1)
+                    .max_subscribers(c.max_readers)
+                    .subscriber_max_buffer_size(c.reader_buffer.max(16))
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .open_or_create()
+                    .map_err(|e| err(open(&names.density))(&e))?
+                    .publisher_builder()
+                    .create()
+                    .map_err(|e| err(format!("publish on {}", names.density))(&e))?,
+            )
+        } else {
+            None
+        };
+        let frame_ready = node
+            .service_builder(&service_name(&names.frame_ready)?)
+            .event()
+            .max_listeners(c.max_readers)
+            .open_or_create()
+            .map_err(|e| err(open(&names.frame_ready))(&e))?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("notify on {}", names.frame_ready))(&e))?;
+        Ok(Self {
+            particles,
+            density,
+            frame_ready,
+        })
+    }
+
+    /// Sends `world`'s particles (id order) with `header`, written straight into shared
+    /// memory. Does nothing without a `particles` port.
+    pub fn send_world(&mut self, header: FrameHeader, world: &World) -> Result<(), String> {
+        let Some(p) = &self.particles else {
+            return Ok(());
+        };
+        let n = world.len();
+        let mut sample = p
+            .loan_slice_uninit(n)
+            .map_err(|e| format!("loan {n} particles: {e:?}"))?;
+        *sample.user_header_mut() = header;
+        let slots: &mut [MaybeUninit<Particle>] = sample.payload_mut();
+        // SAFETY: `Particle` is plain old data with no drop glue and `write_particles`
+        // assigns every element of the slice without reading it (it asserts the length),
+        // so after the call every element is initialised. This is the one write of the
+        // frame: straight into shared memory, no staging buffer.
+        let out = unsafe { &mut *(slots as *mut [MaybeUninit<Particle>] as *mut [Particle]) };
+        world.write_particles(out);
+        // SAFETY: initialised just above.
+        let sample = unsafe { sample.assume_init() };
+        sample
+            .send()
+            .map_err(|e| format!("send particles: {e:?}"))?;
+        Ok(())
+    }
+
+    /// Sends `n` particles, the `i`-th being `particle(i)`, with `header`. Does nothing
+    /// without a `particles` port.
+    pub fn send_each(
+        &mut self,
+        header: FrameHeader,
+        n: usize,
+        mut particle: impl FnMut(usize) -> Particle,
+    ) -> Result<(), String> {
+        let Some(p) = &self.particles else {
+            return Ok(());
+        };
+        let mut sample = p
+            .loan_slice_uninit(n)
+            .map_err(|e| format!("loan {n} particles: {e:?}"))?;
+        *sample.user_header_mut() = header;
+        for (i, slot) in sample.payload_mut().iter_mut().enumerate() {
+            slot.write(particle(i));
+        }
+        // SAFETY: the loop wrote every element of the slice.
+        let sample = unsafe { sample.assume_init() };
+        sample
+            .send()
+            .map_err(|e| format!("send particles: {e:?}"))?;
+        Ok(())
+    }
+
+    /// Sends one `density` sample. Does nothing without a `density` port.
+    pub fn send_density(&mut self, d: Density) -> Result<(), String> {
+        match &self.density {
+            Some(p) => p
+                .send_copy(d)
+                .map(|_| ())
+                .map_err(|e| format!("send density: {e:?}")),
+            None => Ok(()),
+        }
+    }
+
+    /// Wakes the readers waiting on `frame_ready`: a frame's samples are all sent.
+    pub fn notify(&self) -> Result<(), String> {
+        self.frame_ready
+            .notify()
+            .map(|_| ())
+            .map_err(|e| format!("notify: {e:?}"))
+    }
+}
+
+/// An iceoryx2 node for `fountain replay`: the node's output ports, no inputs.
+pub struct Iox2Republisher {
+    names: ServiceNames,
+    outputs: Iox2Outputs,
+    // Last: ports must drop before the node that owns them.
+    _node: Node<ipc::Service>,
+}
+
+impl Iox2Republisher {
+    /// Opens (or creates) the output services under `config.iox2.prefix`; `which` says
+    /// whether `particles` and `density` get a port.
+    pub fn create(
+        config: &NodeConfig,
+        max_particles: usize,
+        which: (bool, bool),
+    ) -> Result<Self, Iox2Error> {
+        let names = ServiceNames::new(&config.iox2.prefix);
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("fountain-replay").map_err(|e| err("name the node")(&e))?)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err("create the node")(&e))?;
+        cleanup_dead_nodes(&node);
+        let outputs = Iox2Outputs::create(&node, &names, &config.iox2, max_particles, which)?;
+        log::info!("iceoryx2: republishing on {}/*", config.iox2.prefix);
+        Ok(Self {
+            names,
+            outputs,
+            _node: node,
+        })
+    }
+
+    /// The service names in use.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// The output ports.
+    pub fn outputs(&mut self) -> &mut Iox2Outputs {
+        &mut self.outputs
+    }
+}
+
 /// The adapter: a [`Sink`] publishing every frame and reading inputs.
 pub struct Iox2Sink {
     names: ServiceNames,
-    particles: Publisher<ipc::Service, [Particle], FrameHeader>,
-    density: Publisher<ipc::Service, Density, ()>,
-    frame_ready: Notifier<ipc::Service>,
+    outputs: Iox2Outputs,
     pump: Subscriber<ipc::Service, PumpCommand, ()>,
     note: Subscriber<ipc::Service, Note, ()>,
     last_cleanup: Instant,
@@ -229,47 +420,7 @@ impl Iox2Sink {
             log::info!("iceoryx2: removed {cleaned} dead nodes ({failed} could not be removed)");
         }
         let open = |n: &str| format!("open service {n}");
-        let particles = node
-            .service_builder(&service_name(&names.particles)?)
-            .publish_subscribe::<[Particle]>()
-            .user_header::<FrameHeader>()
-            .max_publishers(1)
-            .max_subscribers(c.max_readers)
-            .subscriber_max_buffer_size(c.reader_buffer)
-            .subscriber_max_borrowed_samples(2)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| err(open(&names.particles))(&e))?
-            .publisher_builder()
-            .initial_max_slice_len(world.len().max(1))
-            // A changed particle count (another scene after a reset) loans a bigger
-            // segment instead of failing.
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|e| err(format!("publish on {}", names.particles))(&e))?;
-        let density = node
-            .service_builder(&service_name(&names.density)?)
-            .publish_subscribe::<Density>()
-            .max_publishers(1)
-            .max_subscribers(c.max_readers)
-            .subscriber_max_buffer_size(c.reader_buffer.max(16))
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| err(open(&names.density))(&e))?
-            .publisher_builder()
-            .create()
-            .map_err(|e| err(format!("publish on {}", names.density))(&e))?;
-        let frame_ready = node
-            .service_builder(&service_name(&names.frame_ready)?)
-            .event()
-            .max_listeners(c.max_readers)
-            .open_or_create()
-            .map_err(|e| err(open(&names.frame_ready))(&e))?
-            .notifier_builder()
-            .create()
-            .map_err(|e| err(format!("notify on {}", names.frame_ready))(&e))?;
+        let outputs = Iox2Outputs::create(&node, &names, c, world.len(), (true, true))?;
         let pump = node
             .service_builder(&service_name(&names.pump)?)
             .publish_subscribe::<PumpCommand>()
@@ -295,9 +446,7 @@ impl Iox2Sink {
         log::info!("iceoryx2: publishing on {}/*", c.prefix);
         Ok(Self {
             names,
-            particles,
-            density,
-            frame_ready,
+            outputs,
             pump,
             note,
             last_cleanup: Instant::now(),
@@ -318,11 +467,7 @@ impl Iox2Sink {
     ) -> Result<(), String> {
         let d = &frame.diagnostics;
         let n = world.len();
-        let mut sample = self
-            .particles
-            .loan_slice_uninit(n)
-            .map_err(|e| format!("loan {n} particles: {e:?}"))?;
-        *sample.user_header_mut() = FrameHeader {
+        let header = FrameHeader {
             step: d.step,
             sim_time_ns: frame.sim_time_ns(),
             particle_count: n as u32,
@@ -330,19 +475,8 @@ impl Iox2Sink {
             pump_speed: d.pump_speed,
             reserved: 0,
         };
-        let slots: &mut [MaybeUninit<Particle>] = sample.payload_mut();
-        // SAFETY: `Particle` is plain old data with no drop glue and `write_particles`
-        // assigns every element of the slice without reading it (it asserts the length),
-        // so after the call every element is initialised. This is the one write of the
-        // frame: straight into shared memory, no staging buffer.
-        let out = unsafe { &mut *(slots as *mut [MaybeUninit<Particle>] as *mut [Particle]) };
-        world.write_particles(out);
-        // SAFETY: initialised just above.
-        let sample = unsafe { sample.assume_init() };
-        sample
-            .send()
-            .map_err(|e| format!("send particles: {e:?}"))?;
-        let density = Density {
+        self.outputs.send_world(header, world)?;
+        self.outputs.send_density(Density {
             step: d.step,
             sim_time_ns: frame.sim_time_ns(),
             particle_count: d.particles,
@@ -357,14 +491,8 @@ impl Iox2Sink {
             real_time_factor: status.real_time_factor,
             rejected_inputs: status.rejected_inputs,
             reserved: 0,
-        };
-        self.density
-            .send_copy(density)
-            .map_err(|e| format!("send density: {e:?}"))?;
-        self.frame_ready
-            .notify()
-            .map_err(|e| format!("notify: {e:?}"))?;
-        Ok(())
+        })?;
+        self.outputs.notify()
     }
 }
 
