@@ -27,7 +27,7 @@ pub enum Command {
     Plot(PlotArgs),
     /// Play a music or voice source as notes (`--dry-run`: print them as JSON lines).
     Notes(NotesArgs),
-    /// Republish a recording on ROS 2, or re-simulate it and check it bit for bit.
+    /// Republish a recording on ROS 2 and iceoryx2, or re-simulate it and check it bit for bit.
     Replay(ReplayArgs),
     /// Topics, message counts, duration, scene and seed of a recording.
     Info(InfoArgs),
@@ -110,21 +110,32 @@ pub struct ReplayArgs {
     /// Playback speed factor (2 = twice as fast).
     #[arg(long, default_value_t = 1.0)]
     pub rate: f64,
-    /// Start over at the end.
+    /// Start over at the end, until SIGINT/SIGTERM.
     #[arg(long = "loop")]
     pub looping: bool,
     /// Skip the first S seconds of the recording.
     #[arg(long, default_value_t = 0.0)]
     pub start: f64,
-    /// Only these topics (default: every recorded output).
+    /// Only these topics, comma-separated (default: every recorded output; the recorded
+    /// inputs are never republished).
     #[arg(long, value_delimiter = ',')]
     pub topics: Vec<String>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
-    /// Node settings for the ROS 2 publishers (domain, discovery range).
+    /// Node settings for the publishers (ROS 2 domain, discovery range, depth; iceoryx2
+    /// prefix), as for `fountain run`. Default: built-in defaults (127.0.0.1 only).
     #[arg(long, value_name = "FILE")]
     pub node_config: Option<PathBuf>,
+    /// Before playing, wait until every republished ROS 2 topic has a subscriber.
+    #[arg(long)]
+    pub wait_for_subscribers: bool,
+    /// Do not republish on iceoryx2 (iox2.enabled = false).
+    #[arg(long)]
+    pub no_iox2: bool,
+    /// Override iox2.prefix (service names `<prefix>/particles`, ...).
+    #[arg(long, value_name = "PREFIX")]
+    pub iox2_prefix: Option<String>,
 }
 
 #[derive(Debug, Args)]

@@ -234,6 +234,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         points_rate_hz: args.points_rate,
         behind_warnings: 0,
         real_time: false,
+        failed_sinks: Vec::new(),
     };
     let mut frame = fountain::frame::Frame::default();
     let mut write_cost = Duration::ZERO;
@@ -392,6 +393,12 @@ fn info(args: InfoArgs) -> Result<()> {
     println!("version:   fountain {}", md("fountain_version"));
     println!("time base: {}", md("time_base"));
     println!("messages:  {}", rec.messages.len());
+    if let Some(sm) = rec.summary {
+        println!(
+            "summary:   {} messages, {} chunks, {} channels",
+            sm.messages, sm.chunks, sm.channels
+        );
+    }
     if t1 >= t0 {
         println!("duration:  {:.3} s", (t1 - t0) as f64 * 1e-9);
     }
@@ -963,6 +970,158 @@ fn play(source: NotesSource, sink: &mut dyn NoteSink) -> Result<()> {
     Ok(())
 }
 
-fn replay_ros2(_args: &ReplayArgs, _rec: &fountain::transport::mcap::Recording) -> Result<()> {
-    anyhow::bail!("ROS 2 republishing is not built yet")
+fn replay_ros2(args: &ReplayArgs, rec: &fountain::transport::mcap::Recording) -> Result<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use fountain::config::{NodeConfig, load_node_config};
+    use fountain::node::SystemClock;
+    use fountain::transport::iox2::Iox2Republisher;
+    use fountain::transport::replay::{Iox2Target, Kind, Plan, ReplayOptions, Target, play};
+    use fountain::transport::ros2::Ros2Republisher;
+
+    env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("warn,rustdds=error,fountain=info"),
+    )
+    .init();
+    let mut config = match &args.node_config {
+        Some(path) => load_node_config(path)?,
+        None => NodeConfig::default(),
+    };
+    if args.no_iox2 {
+        config.iox2.enabled = false;
+    }
+    if let Some(p) = &args.iox2_prefix {
+        config.iox2.prefix = p.clone();
+    }
+    config
+        .validate(std::path::Path::new("(command line)"))
+        .context("invalid node settings")?;
+    let options = ReplayOptions {
+        rate: args.rate,
+        looping: args.looping,
+        start: args.start,
+        topics: args.topics.clone(),
+    };
+    let plan = Plan::new(rec, &options)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("cannot install the SIGINT/SIGTERM handler")?;
+    }
+    let mut ros2 = if config.ros2.enabled {
+        Some(
+            Ros2Republisher::create(&config, "fountain_replay", &plan.topics)
+                .context("cannot start the ROS 2 publishers")?,
+        )
+    } else {
+        None
+    };
+    let (points, density) = (plan.plays(Kind::Points), plan.plays(Kind::Density));
+    let mut iox2 = if config.iox2.enabled && (points || density) {
+        // The largest cloud sizes the shared memory (32 bytes a point).
+        let most = plan
+            .items
+            .iter()
+            .filter(|p| p.kind == Kind::Points)
+            .map(|p| rec.messages[p.index].data.len() / 32)
+            .max()
+            .unwrap_or(1);
+        Some(
+            Iox2Republisher::create(&config, most, (points, density))
+                .context("cannot start the iceoryx2 publishers")?,
+        )
+    } else {
+        None
+    };
+    if ros2.is_none() && iox2.is_none() {
+        anyhow::bail!("nothing to republish on: ROS 2 and iceoryx2 are both off");
+    }
+    if args.wait_for_subscribers
+        && let Some(r) = &ros2
+    {
+        let mut said = false;
+        loop {
+            let missing = r.unmatched();
+            if missing.is_empty() || stop.load(Ordering::Relaxed) {
+                break;
+            }
+            if !said && !args.quiet {
+                eprintln!("waiting for subscribers on {}", missing.join(", "));
+                said = true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+    let total_ms = (plan.duration_ns / 1_000_000).max(1);
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        // Draws only on a terminal.
+        ProgressBar::new(total_ms)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} replay x{msg} [{bar:30}] {pos}/{len} ms recorded, eta {eta}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!("{}", args.rate));
+    let mut iox2_target = iox2.as_mut().map(|i| Iox2Target::new(i.outputs()));
+    let mut targets: Vec<&mut dyn Target> = Vec::new();
+    if let Some(t) = iox2_target.as_mut() {
+        targets.push(t);
+    }
+    if let Some(r) = ros2.as_mut() {
+        targets.push(r);
+    }
+    let stats = play(
+        rec,
+        &plan,
+        &options,
+        &SystemClock::default(),
+        &mut targets,
+        &stop,
+        |at| bar.set_position(at / 1_000_000),
+    );
+    bar.finish_and_clear();
+    drop(targets);
+    if !args.quiet {
+        eprintln!(
+            "replayed {} messages of {} topics ({:.3} s recorded, rate {}), {} pass{}{}; latest send {:.1} ms behind schedule{}{}{}",
+            stats.sent,
+            [
+                &plan.topics.points,
+                &plan.topics.density,
+                &plan.topics.diagnostics,
+                &plan.topics.markers,
+                &plan.topics.clock
+            ]
+            .iter()
+            .filter(|t| t.is_some())
+            .count(),
+            plan.duration_ns as f64 * 1e-9,
+            args.rate,
+            stats.passes,
+            if stats.passes == 1 { "" } else { "es" },
+            if stats.stopped { ", stopped" } else { "" },
+            stats.max_late.as_secs_f64() * 1e3,
+            match &ros2 {
+                Some(r) => format!(", {} samples dropped for full ROS 2 readers", r.dropped()),
+                None => String::new(),
+            },
+            if stats.undecodable > 0 {
+                format!(", {} undecodable messages skipped", stats.undecodable)
+            } else {
+                String::new()
+            },
+            if stats.failed > 0 {
+                format!(", {} sends failed", stats.failed)
+            } else {
+                String::new()
+            },
+        );
+    }
+    Ok(())
 }

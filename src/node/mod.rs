@@ -96,6 +96,18 @@ pub struct Status {
     pub behind_warnings: u32,
     /// Whether the loop is paced to real time.
     pub real_time: bool,
+    /// Sinks that stopped for good (e.g. a recording after a write error), with why;
+    /// the simulation goes on without them and `/diagnostics` reports each as an error.
+    pub failed_sinks: Vec<SinkFailure>,
+}
+
+/// A sink that stopped for good.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SinkFailure {
+    /// The sink's name ([`Sink::name`]).
+    pub sink: &'static str,
+    /// Why it stopped.
+    pub message: String,
 }
 
 /// Where sinks and adapters put what they received: validated inputs, and rejections
@@ -151,6 +163,11 @@ pub trait Sink {
     /// Flushes and closes; called once when the node stops.
     fn finish(&mut self) -> Result<(), SinkError> {
         Ok(())
+    }
+    /// Why the sink stopped for good, if it did (a recorder after a failed write); the
+    /// node then reports it in [`Status::failed_sinks`].
+    fn failure(&self) -> Option<String> {
+        None
     }
 }
 
@@ -218,6 +235,7 @@ impl<C: NodeClock> Node<C> {
             points_rate_hz: options.points_rate_hz,
             behind_warnings: 0,
             real_time: options.pacing.real_time,
+            failed_sinks: Vec::new(),
         };
         let mut frame = Frame::default();
         frame.capture(&world);
@@ -372,11 +390,19 @@ impl<C: NodeClock> Node<C> {
         }
     }
 
-    /// Publishes the current frame to every sink (a failing sink is logged, not fatal).
+    /// Publishes the current frame to every sink (a failing sink is logged, not fatal;
+    /// one that stopped for good goes into the status, for the next frame's sinks).
     fn fan_out(&mut self) {
         for s in &mut self.sinks {
             if let Err(e) = s.publish(&self.frame, &self.status, &self.world) {
                 log::warn!("{e}");
+            }
+            if let Some(message) = s.failure() {
+                let sink = s.name();
+                if !self.status.failed_sinks.iter().any(|f| f.sink == sink) {
+                    log::error!("{message}; the simulation goes on without {sink}");
+                    self.status.failed_sinks.push(SinkFailure { sink, message });
+                }
             }
         }
     }

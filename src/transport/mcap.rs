@@ -15,7 +15,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -167,11 +167,15 @@ struct Channels {
     inputs: u16,
 }
 
+/// What a recorder writes to: a file, or (tests) any seekable writer.
+pub trait RecordTarget: Write + Seek + Send {}
+impl<T: Write + Seek + Send> RecordTarget for T {}
+
 /// Writes a recording; a [`Sink`] of the node. Finishes the file (summary, footer) on
 /// [`finish`](Recorder::finish_file) or on drop; after the first failed write it writes
 /// nothing more and reports the error instead.
 pub struct Recorder {
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    writer: Option<mcap::Writer<Box<dyn RecordTarget>>>,
     path: PathBuf,
     options: RecorderOptions,
     channels: Channels,
@@ -205,6 +209,17 @@ impl Recorder {
             path: path.clone(),
             source,
         })?;
+        Self::create_on(BufWriter::new(file), path, info, options)
+    }
+
+    /// Like [`create`](Self::create), onto `target`; `path` names it in messages.
+    pub fn create_on(
+        target: impl RecordTarget + 'static,
+        path: impl Into<PathBuf>,
+        info: &RecordingInfo,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordError> {
+        let path = path.into();
         let werr = |e: mcap::McapError| RecordError::Write {
             path: path.clone(),
             message: e.to_string(),
@@ -214,7 +229,7 @@ impl Recorder {
             .library(format!("fountain {}", env!("CARGO_PKG_VERSION")))
             .compression(options.compress.then_some(mcap::Compression::Zstd))
             .chunk_size(Some(options.chunk_size))
-            .create(BufWriter::new(file))
+            .create(Box::new(target) as Box<dyn RecordTarget>)
             .map_err(werr)?;
         let add = |w: &mut mcap::Writer<_>,
                    topic: String,
@@ -438,10 +453,9 @@ impl Recorder {
             });
         }
         if let Some(mut w) = self.writer.take() {
-            let r = w.finish().and_then(|_| {
-                use std::io::Write;
-                w.into_inner().flush().map_err(mcap::McapError::from)
-            });
+            let r = w
+                .finish()
+                .and_then(|_| w.into_inner().flush().map_err(mcap::McapError::from));
             if let Err(e) = r {
                 self.failed = Some(e.to_string());
                 return Err(RecordError::Write {
@@ -493,6 +507,11 @@ impl Sink for Recorder {
     }
     fn finish(&mut self) -> Result<(), SinkError> {
         self.finish_file().map_err(sink_err)
+    }
+    fn failure(&self) -> Option<String> {
+        self.failed
+            .as_ref()
+            .map(|m| format!("recording to {} stopped: {m}", self.path.display()))
     }
 }
 
@@ -652,6 +671,19 @@ pub struct Recording {
     pub unfinished: bool,
     /// The file's length, bytes.
     pub file_len: u64,
+    /// What the summary section says, for a finished file.
+    pub summary: Option<SummaryCounts>,
+}
+
+/// The statistics of a finished file's summary section.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SummaryCounts {
+    /// Messages in the file.
+    pub messages: u64,
+    /// Chunks in the file.
+    pub chunks: u32,
+    /// Channels in the file.
+    pub channels: u32,
 }
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
@@ -714,6 +746,19 @@ impl Recording {
                 path,
                 message: "no header record".into(),
             });
+        }
+        if !out.unfinished {
+            match mcap::Summary::read(buf) {
+                Ok(Some(sm)) => {
+                    out.summary = sm.stats.map(|st| SummaryCounts {
+                        messages: st.message_count,
+                        chunks: st.chunk_count,
+                        channels: st.channel_count,
+                    })
+                }
+                Ok(None) => {}
+                Err(e) => log::warn!("{}: unreadable summary: {e}", path.display()),
+            }
         }
         for m in mcap::MessageStream::new_with_options(buf, opts).map_err(damaged)? {
             match m {

@@ -3,5 +3,6 @@
 
 pub mod iox2;
 pub mod mcap;
+pub mod replay;
 pub mod ros2;
 pub mod ros2_notes;

@@ -26,6 +26,7 @@ use crate::frame::{Frame, Particle};
 use crate::msgs::{self, *};
 use crate::node::{Inbox, Input, PumpMode, Rejection, Sink, SinkError, Status, inputs};
 use crate::sim::World;
+use serde::Serialize;
 
 /// Why the adapter could not start.
 #[derive(Debug, thiserror::Error)]
@@ -107,14 +108,272 @@ pub fn context(config: &NodeConfig) -> Result<(Context, u16, DiscoveryRange), Ro
     Ok((context, domain, range))
 }
 
+/// Runs `node`'s spinner (parameter services, graph upkeep, publication matching) on its
+/// own thread, off the caller's loop.
+pub fn spawn_spinner(node: &mut RosNode) -> Result<(), Ros2Error> {
+    match node.spinner() {
+        Ok(spinner) => {
+            std::thread::Builder::new()
+                .name("ros2-spinner".into())
+                .spawn(move || {
+                    if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                        log::warn!("ROS 2 spinner stopped: {e:?}");
+                    }
+                })
+                .map_err(|e| Ros2Error::Create {
+                    what: "the spinner thread".into(),
+                    message: e.to_string(),
+                })?;
+        }
+        Err(e) => log::warn!("no ROS 2 parameter services: {e:?}"),
+    }
+    Ok(())
+}
+
+fn topic_name(full: &str) -> Result<Name, Ros2Error> {
+    Name::parse(full).map_err(|e| Ros2Error::Create {
+        what: format!("topic name {full}"),
+        message: format!("{e:?}"),
+    })
+}
+
+/// The topics of the node's outputs; `None` = no publisher for it.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct OutputTopics {
+    /// `sensor_msgs/msg/PointCloud2`, e.g. `/fountain/points`.
+    pub points: Option<String>,
+    /// `fountain_msgs/msg/DensityDiagnostics`, e.g. `/fountain/density`.
+    pub density: Option<String>,
+    /// `diagnostic_msgs/msg/DiagnosticArray`, e.g. `/diagnostics`.
+    pub diagnostics: Option<String>,
+    /// `visualization_msgs/msg/MarkerArray` (latched), e.g. `/fountain/markers`.
+    pub markers: Option<String>,
+    /// `rosgraph_msgs/msg/Clock`, e.g. `/clock`.
+    pub clock: Option<String>,
+}
+
+impl OutputTopics {
+    /// The node's: `<namespace>/<name>/{points,density,markers}` and
+    /// `<namespace>/{diagnostics,clock}`.
+    pub fn for_node(config: &NodeConfig) -> Self {
+        let r = &config.ros2;
+        let ns = r.namespace.trim_end_matches('/');
+        let p = format!("{ns}/{}", r.name);
+        Self {
+            points: Some(format!("{p}/points")),
+            density: Some(format!("{p}/density")),
+            diagnostics: Some(format!("{ns}/diagnostics")),
+            markers: Some(format!("{p}/markers")),
+            clock: Some(format!("{ns}/clock")),
+        }
+    }
+}
+
+/// One message of the node's outputs.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Output {
+    /// For the points topic.
+    Points(PointCloud2),
+    /// For the density topic.
+    Density(DensityDiagnostics),
+    /// For `/diagnostics`.
+    Diagnostics(DiagnosticArray),
+    /// For the markers topic.
+    Markers(MarkerArray),
+    /// For `/clock`.
+    Clock(msgs::Clock),
+}
+
+/// The node's output publishers, with the QoS of the module docs: the node's own, and
+/// `fountain replay`'s.
+pub struct Ros2Outputs {
+    points: Option<(String, Publisher<PointCloud2>)>,
+    density: Option<(String, Publisher<DensityDiagnostics>)>,
+    diagnostics: Option<(String, Publisher<DiagnosticArray>)>,
+    markers: Option<(String, Publisher<MarkerArray>)>,
+    clock: Option<(String, Publisher<msgs::Clock>)>,
+    dropped: u64,
+}
+
+impl Ros2Outputs {
+    /// Creates a publisher on each topic of `topics` on `node`, keep-last `depth`
+    /// (markers: 1, transient local).
+    pub fn create(
+        node: &mut RosNode,
+        topics: &OutputTopics,
+        depth: usize,
+    ) -> Result<Self, Ros2Error> {
+        let out_qos = QosProfile::publisher_default()
+            .reliability(Reliability::Reliable {
+                when_full: WhenFull::Fail,
+            })
+            .history(History::KeepLast { depth })
+            .durability(Durability::Volatile);
+        let latched = out_qos
+            .clone()
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1 });
+        fn publisher<M: RosMessage>(
+            node: &mut RosNode,
+            full: &Option<String>,
+            qos: &QosProfile,
+        ) -> Result<Option<(String, Publisher<M>)>, Ros2Error> {
+            let Some(full) = full else { return Ok(None) };
+            let topic = node
+                .create_topic(
+                    &topic_name(full)?,
+                    MessageTypeName::new(M::PACKAGE, M::NAME),
+                    qos,
+                )
+                .map_err(create_err(format!("topic {full}")))?;
+            let p = node
+                .create_publisher::<M>(&topic, None)
+                .map_err(create_err(format!("publisher {full}")))?;
+            Ok(Some((full.clone(), p)))
+        }
+        Ok(Self {
+            points: publisher(node, &topics.points, &out_qos)?,
+            density: publisher(node, &topics.density, &out_qos)?,
+            diagnostics: publisher(node, &topics.diagnostics, &out_qos)?,
+            markers: publisher(node, &topics.markers, &latched)?,
+            clock: publisher(node, &topics.clock, &out_qos)?,
+            dropped: 0,
+        })
+    }
+
+    /// Publishes `msg` on its topic; a message for a topic without a publisher is
+    /// skipped. A reader whose window is full loses the sample (counted in
+    /// [`dropped`](Self::dropped)); the call never blocks.
+    pub fn send(&mut self, msg: Output) -> Result<(), SinkError> {
+        fn send<M: Serialize>(
+            dropped: &mut u64,
+            p: &Option<(String, Publisher<M>)>,
+            msg: M,
+        ) -> Result<(), SinkError> {
+            use ros2_client::WriteError;
+            let Some((topic, p)) = p else { return Ok(()) };
+            match p.publish(msg) {
+                Ok(()) => Ok(()),
+                Err(WriteError::WouldBlock { .. }) => {
+                    *dropped += 1;
+                    Ok(())
+                }
+                Err(e) => Err(SinkError {
+                    sink: "ros2",
+                    message: format!("{topic}: {e}"),
+                }),
+            }
+        }
+        let d = &mut self.dropped;
+        match msg {
+            Output::Points(m) => send(d, &self.points, m),
+            Output::Density(m) => send(d, &self.density, m),
+            Output::Diagnostics(m) => send(d, &self.diagnostics, m),
+            Output::Markers(m) => send(d, &self.markers, m),
+            Output::Clock(m) => send(d, &self.clock, m),
+        }
+    }
+
+    /// Samples not delivered because a reader's window was full, since creation.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Each publisher's topic and how many subscriptions it has matched so far (needs
+    /// `node`'s spinner running, see [`spawn_spinner`]).
+    pub fn subscriptions(&self, node: &RosNode) -> Vec<(String, usize)> {
+        fn count<M: Serialize>(
+            node: &RosNode,
+            p: &Option<(String, Publisher<M>)>,
+        ) -> Option<(String, usize)> {
+            p.as_ref()
+                .map(|(t, p)| (t.clone(), p.get_subscription_count(node)))
+        }
+        [
+            count(node, &self.points),
+            count(node, &self.density),
+            count(node, &self.diagnostics),
+            count(node, &self.markers),
+            count(node, &self.clock),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
+    }
+}
+
+/// Publishers of the node's outputs under their own ROS 2 node (`fountain replay`):
+/// the same participant settings ([`context`]) and publishers ([`Ros2Outputs`]) as the
+/// node.
+pub struct Ros2Republisher {
+    node: RosNode,
+    outputs: Ros2Outputs,
+    // Keeps the DDS participant alive as long as the publishers.
+    _context: Context,
+}
+
+impl Ros2Republisher {
+    /// Starts a participant ([`context`]), a node `<namespace>/<name>` and a publisher
+    /// per topic of `topics`.
+    pub fn create(
+        config: &NodeConfig,
+        name: &str,
+        topics: &OutputTopics,
+    ) -> Result<Self, Ros2Error> {
+        let (context, domain, range) = context(config)?;
+        let node_name =
+            NodeName::new(&config.ros2.namespace, name).map_err(|e| Ros2Error::Create {
+                what: "the node name".into(),
+                message: format!("{e:?}"),
+            })?;
+        let mut node = context
+            .new_node(node_name, RosNodeOptions::new().enable_rosout(true))
+            .map_err(|e| Ros2Error::Create {
+                what: "the node".into(),
+                message: format!("{e:?}"),
+            })?;
+        spawn_spinner(&mut node)?;
+        let outputs = Ros2Outputs::create(&mut node, topics, config.ros2.depth)?;
+        log::info!(
+            "ROS 2 node {} on domain {domain}, {}",
+            node.fully_qualified_name(),
+            match range {
+                DiscoveryRange::Localhost => "127.0.0.1 only",
+                DiscoveryRange::Subnet => "every interface",
+            },
+        );
+        Ok(Self {
+            node,
+            outputs,
+            _context: context,
+        })
+    }
+
+    /// Publishes one message (see [`Ros2Outputs::send`]).
+    pub fn send(&mut self, msg: Output) -> Result<(), SinkError> {
+        self.outputs.send(msg)
+    }
+
+    /// Samples dropped for full readers.
+    pub fn dropped(&self) -> u64 {
+        self.outputs.dropped()
+    }
+
+    /// Topics that have no matched subscription yet.
+    pub fn unmatched(&self) -> Vec<String> {
+        self.outputs
+            .subscriptions(&self.node)
+            .into_iter()
+            .filter(|(_, n)| *n == 0)
+            .map(|(t, _)| t)
+            .collect()
+    }
+}
+
 /// The ROS 2 adapter; a [`Sink`] of the node.
 pub struct Ros2Sink {
     node: RosNode,
-    points: Publisher<PointCloud2>,
-    density: Publisher<DensityDiagnostics>,
-    diagnostics: Publisher<DiagnosticArray>,
-    markers: Publisher<MarkerArray>,
-    clock: Publisher<msgs::Clock>,
+    outputs: Ros2Outputs,
     pump: Subscription<PumpCommand>,
     note: Subscription<Note>,
     services: Vec<(ServiceKind, Server<TriggerRequest, TriggerResponse>)>,
@@ -124,7 +383,6 @@ pub struct Ros2Sink {
     diagnostics_period: f64,
     markers_period: f64,
     last: [Option<f64>; 3],
-    dropped: u64,
     /// Clouds published and the wall time building and sending them took.
     points_cost: (u64, std::time::Duration),
     topic_prefix: String,
@@ -194,61 +452,16 @@ impl Ros2Sink {
         // pump to manual and silence the music), so they are dropped.
         while params.try_recv().is_ok() {}
         // Parameter services and graph upkeep run on their own thread, off the sim loop.
-        match node.spinner() {
-            Ok(spinner) => {
-                std::thread::Builder::new()
-                    .name("ros2-spinner".into())
-                    .spawn(move || {
-                        if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                            log::warn!("ROS 2 spinner stopped: {e:?}");
-                        }
-                    })
-                    .map_err(|e| Ros2Error::Create {
-                        what: "the spinner thread".into(),
-                        message: e.to_string(),
-                    })?;
-            }
-            Err(e) => log::warn!("no ROS 2 parameter services: {e:?}"),
-        }
+        spawn_spinner(&mut node)?;
 
         let ns = r.namespace.trim_end_matches('/');
         let topic_prefix = format!("{ns}/{}", r.name);
-        let out_qos = QosProfile::publisher_default()
-            .reliability(Reliability::Reliable {
-                when_full: WhenFull::Fail,
-            })
-            .history(History::KeepLast { depth: r.depth })
-            .durability(Durability::Volatile);
-        let latched = out_qos
-            .clone()
-            .durability(Durability::TransientLocal)
-            .history(History::KeepLast { depth: 1 });
         let in_qos = QosProfile::subscription_default()
             .reliability(Reliability::Reliable {
                 when_full: WhenFull::Fail,
             })
             .history(History::KeepLast { depth: 10 });
 
-        fn topic_name(full: &str) -> Result<Name, Ros2Error> {
-            Name::parse(full).map_err(|e| Ros2Error::Create {
-                what: format!("topic name {full}"),
-                message: format!("{e:?}"),
-            })
-        }
-        macro_rules! publisher {
-            ($t:ty, $name:expr, $qos:expr) => {{
-                let full: String = $name;
-                let topic = node
-                    .create_topic(
-                        &topic_name(&full)?,
-                        MessageTypeName::new(<$t>::PACKAGE, <$t>::NAME),
-                        &$qos,
-                    )
-                    .map_err(create_err(format!("topic {full}")))?;
-                node.create_publisher::<$t>(&topic, None)
-                    .map_err(create_err(format!("publisher {full}")))?
-            }};
-        }
         macro_rules! subscription {
             ($t:ty, $name:expr) => {{
                 let full: String = $name;
@@ -263,15 +476,7 @@ impl Ros2Sink {
                     .map_err(create_err(format!("subscription {full}")))?
             }};
         }
-        let points = publisher!(PointCloud2, format!("{topic_prefix}/points"), out_qos);
-        let density = publisher!(
-            DensityDiagnostics,
-            format!("{topic_prefix}/density"),
-            out_qos
-        );
-        let diagnostics = publisher!(DiagnosticArray, format!("{ns}/diagnostics"), out_qos);
-        let markers = publisher!(MarkerArray, format!("{topic_prefix}/markers"), latched);
-        let clock = publisher!(msgs::Clock, format!("{ns}/clock"), out_qos);
+        let outputs = Ros2Outputs::create(&mut node, &OutputTopics::for_node(config), r.depth)?;
         let pump = subscription!(PumpCommand, format!("{topic_prefix}/pump"));
         let note = subscription!(Note, format!("{topic_prefix}/note"));
 
@@ -310,11 +515,7 @@ impl Ros2Sink {
         );
         Ok(Self {
             node,
-            points,
-            density,
-            diagnostics,
-            markers,
-            clock,
+            outputs,
             pump,
             note,
             services,
@@ -324,7 +525,6 @@ impl Ros2Sink {
             diagnostics_period: 1.0 / r.diagnostics_rate_hz,
             markers_period: 1.0 / r.markers_rate_hz,
             last: [None; 3],
-            dropped: 0,
             points_cost: (0, std::time::Duration::ZERO),
             topic_prefix,
             _context: context,
@@ -333,7 +533,7 @@ impl Ros2Sink {
 
     /// Samples not delivered because a reader's window was full, since start.
     pub fn dropped(&self) -> u64 {
-        self.dropped
+        self.outputs.dropped()
     }
 
     fn due(&mut self, which: usize, t: f64, period: f64) -> bool {
@@ -343,26 +543,6 @@ impl Ros2Sink {
             self.last[which] = Some(t);
         }
         due
-    }
-
-    fn send<M: serde::Serialize>(
-        dropped: &mut u64,
-        publisher: &Publisher<M>,
-        msg: M,
-        topic: &str,
-    ) -> Result<(), SinkError> {
-        use ros2_client::WriteError;
-        match publisher.publish(msg) {
-            Ok(()) => Ok(()),
-            Err(WriteError::WouldBlock { .. }) => {
-                *dropped += 1;
-                Ok(())
-            }
-            Err(e) => Err(SinkError {
-                sink: "ros2",
-                message: format!("{topic}: {e}"),
-            }),
-        }
     }
 }
 
@@ -449,7 +629,8 @@ pub const WARN_MEAN_ERROR: f32 = 1.0;
 pub const ERROR_MEAN_ERROR: f32 = 5.0;
 
 /// `/diagnostics`: one status for the solver (density error), one for the loop (real-time
-/// factor, rejected inputs).
+/// factor, rejected inputs), and an ERROR one per sink that stopped
+/// ([`Status::failed_sinks`], e.g. `fountain: mcap` after a write error).
 pub fn diagnostics_message(
     frame: &Frame,
     status: &Status,
@@ -522,9 +703,21 @@ pub fn diagnostics_message(
             ),
         ],
     };
+    let mut all = vec![solver, lp];
+    // A sink that stopped (a recording after a write error) stays an error until the
+    // node stops, so a monitor that looks once a while still sees it.
+    for f in &status.failed_sinks {
+        all.push(DiagnosticStatus {
+            level: DiagnosticStatus::ERROR,
+            name: format!("fountain: {}", f.sink),
+            message: f.message.clone(),
+            hardware_id: "fountain".into(),
+            values: vec![kv("stopped", "true".into())],
+        });
+    }
     DiagnosticArray {
         header,
-        status: vec![solver, lp],
+        status: all,
     }
 }
 
@@ -611,22 +804,14 @@ impl Sink for Ros2Sink {
             stamp: Time::from_nanos(frame.sim_time_ns()),
             frame_id: self.frame_id.clone(),
         };
-        let prefix = self.topic_prefix.clone();
-        let d = &mut self.dropped;
-        Self::send(
-            d,
-            &self.clock,
-            msgs::Clock {
-                clock: header.stamp,
-            },
-            "/clock",
-        )?;
-        Self::send(
-            d,
-            &self.density,
-            density_message(frame, status, header.clone()),
-            "density",
-        )?;
+        self.outputs.send(Output::Clock(msgs::Clock {
+            clock: header.stamp,
+        }))?;
+        self.outputs.send(Output::Density(density_message(
+            frame,
+            status,
+            header.clone(),
+        )))?;
         let points_period = if status.points_rate_hz > 0.0 {
             1.0 / status.points_rate_hz
         } else {
@@ -635,17 +820,17 @@ impl Sink for Ros2Sink {
         if self.due(POINTS, t, points_period) {
             let started = std::time::Instant::now();
             let cloud = point_cloud(&frame.particles, self.decimation, header.clone());
-            Self::send(&mut self.dropped, &self.points, cloud, &prefix)?;
+            self.outputs.send(Output::Points(cloud))?;
             self.points_cost.0 += 1;
             self.points_cost.1 += started.elapsed();
         }
         if self.due(DIAGNOSTICS, t, self.diagnostics_period) {
             let msg = diagnostics_message(frame, status, 0.9, header.clone());
-            Self::send(&mut self.dropped, &self.diagnostics, msg, "/diagnostics")?;
+            self.outputs.send(Output::Diagnostics(msg))?;
         }
         if self.due(MARKERS, t, self.markers_period) {
-            let msg = markers_message(world, header);
-            Self::send(&mut self.dropped, &self.markers, msg, "markers")?;
+            self.outputs
+                .send(Output::Markers(markers_message(world, header)))?;
         }
         Ok(())
     }
@@ -715,7 +900,7 @@ impl Sink for Ros2Sink {
             "ROS 2 node {} stopping: {n} clouds published, {:.2} ms each to build and send; {} samples dropped for full readers",
             self.node.fully_qualified_name(),
             t.as_secs_f64() * 1e3 / n.max(1) as f64,
-            self.dropped
+            self.outputs.dropped()
         );
         Ok(())
     }
