@@ -201,8 +201,7 @@ impl Plan {
             .filter(|(_, m)| m.log_time >= from)
             .filter_map(|(index, m)| {
                 let kind = Kind::of(&m.type_name)?;
-                let topic = slot(&mut topics.clone(), kind).clone()?;
-                (topic == m.topic).then_some(Planned {
+                (topic(&topics, kind)? == m.topic).then_some(Planned {
                     index,
                     kind,
                     offset_ns: m.log_time,
@@ -229,6 +228,16 @@ impl Plan {
     /// Whether a message of `kind` is played.
     pub fn plays(&self, kind: Kind) -> bool {
         self.items.iter().any(|p| p.kind == kind)
+    }
+}
+
+fn topic(topics: &OutputTopics, kind: Kind) -> Option<&str> {
+    match kind {
+        Kind::Points => topics.points.as_deref(),
+        Kind::Density => topics.density.as_deref(),
+        Kind::Diagnostics => topics.diagnostics.as_deref(),
+        Kind::Markers => topics.markers.as_deref(),
+        Kind::Clock => topics.clock.as_deref(),
     }
 }
 
