@@ -1087,6 +1087,14 @@ fn replay_ros2(args: &ReplayArgs, rec: &fountain::transport::mcap::Recording) ->
     );
     bar.finish_and_clear();
     drop(targets);
+    // ros2-client cannot wait for acknowledgements: give reliable readers a moment to get
+    // the last samples (repair needs the participant alive) before it goes away.
+    if ros2.is_some() && !stats.stopped {
+        let until = std::time::Instant::now() + std::time::Duration::from_millis(500);
+        while std::time::Instant::now() < until && !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
     if !args.quiet {
         eprintln!(
             "replayed {} messages of {} topics ({:.3} s recorded, rate {}), {} pass{}{}; latest send {:.1} ms behind schedule{}{}{}",

@@ -97,7 +97,8 @@ def test_replay_reaches_rclpy_with_the_recorded_timing(recording, domain, ros, r
     finally:
         out, err = stop(proc)
     assert proc.returncode == 0, err
-    assert len(density) == STEPS and len(points) == STEPS, (len(density), len(points), err)
+    missing = sorted(set(range(STEPS)) - {m.step for _, m in density})
+    assert len(density) == STEPS and len(points) == STEPS, (missing, len(points), err)
     assert f"replayed {2 * STEPS} messages of 2 topics" in err, err
 
     # Everything, once, in order, decoding to what was recorded.
