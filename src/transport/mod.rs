@@ -4,5 +4,6 @@
 pub mod iox2;
 pub mod iox2_notes;
 pub mod mcap;
+pub mod replay;
 pub mod ros2;
 pub mod ros2_notes;
