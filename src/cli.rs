@@ -415,6 +415,10 @@ pub struct RunArgs {
     /// Turn the iceoryx2 shared-memory adapter off (iox2.enabled = false).
     #[arg(long)]
     pub no_iox2: bool,
+    /// Keep real time by letting the governor lower the solver iterations when a step
+    /// overruns and raise them with slack (governor.enabled = true; see config/node.toml).
+    #[arg(long, conflicts_with = "as_fast_as_possible")]
+    pub governor: bool,
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
     #[arg(long, value_name = "PREFIX")]
     pub iox2_prefix: Option<String>,

@@ -107,6 +107,9 @@ fn run(args: RunArgs) -> Result<()> {
     if args.no_iox2 {
         config.iox2.enabled = false;
     }
+    if args.governor {
+        config.governor.enabled = true;
+    }
     if let Some(p) = &args.iox2_prefix {
         config.iox2.prefix = p.clone();
     }
@@ -132,6 +135,7 @@ fn run(args: RunArgs) -> Result<()> {
         max_steps: args.steps,
         start_paused: args.paused,
         points_rate_hz: config.points.rate_hz,
+        governor: config.governor.clone(),
         ..Default::default()
     };
     let sink = if config.ros2.enabled {
@@ -159,6 +163,7 @@ fn run(args: RunArgs) -> Result<()> {
                 diagnostics_rate_hz: r.diagnostics_rate_hz,
                 markers_rate_hz: r.markers_rate_hz,
                 time_base: fountain::transport::mcap::TimeBase::Wall,
+                warn_below_rtf: config.pacing.warn_below_rtf,
                 ..Default::default()
             };
             let rec = recorder(path, &args.world, &world, &args.record_options, options)?;
@@ -181,10 +186,13 @@ fn run(args: RunArgs) -> Result<()> {
         "running {} ({} particles){}",
         node.world().params().name,
         node.world().len(),
-        if config.pacing.real_time {
-            ", real time"
-        } else {
-            ", as fast as possible"
+        match (config.pacing.real_time, node.status().governor) {
+            (true, Some(g)) => format!(
+                ", real time, governor on ({}..={} iterations)",
+                g.floor, g.ceiling
+            ),
+            (true, None) => ", real time".into(),
+            (false, _) => ", as fast as possible".into(),
         }
     );
     let errors = node.run(&stop);
@@ -198,6 +206,19 @@ fn run(args: RunArgs) -> Result<()> {
         s.real_time_factor,
         s.rejected_inputs
     );
+    if let Some(g) = &s.governor {
+        log::info!(
+            "governor: {} steps at {:.2} iterations on average ({}..={}), lowered {} times, raised {} times, {} steps behind at the floor; now {} iterations",
+            g.observed.0,
+            g.mean_iterations(),
+            g.floor,
+            g.ceiling,
+            g.lowered,
+            g.raised,
+            g.behind,
+            g.iterations,
+        );
+    }
     if let Some(e) = errors.into_iter().next() {
         return Err(e.into());
     }
@@ -234,6 +255,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         points_rate_hz: args.points_rate,
         behind_warnings: 0,
         real_time: false,
+        governor: None,
     };
     let mut frame = fountain::frame::Frame::default();
     let mut write_cost = Duration::ZERO;

@@ -25,6 +25,20 @@ fn out_of_range_values_name_their_key() {
         ("[points]\nrate_hz = -1.0\n", "points.rate_hz"),
         ("[points]\ndecimation = 0\n", "points.decimation"),
         ("[pacing]\nwarn_below_rtf = 2.0\n", "pacing.warn_below_rtf"),
+        ("[pacing]\nwarn_below_rtf = -0.1\n", "pacing.warn_below_rtf"),
+        ("[pacing]\nwarn_below_rtf = nan\n", "pacing.warn_below_rtf"),
+        ("[iox2]\nreader_buffer = 17\n", "iox2.reader_buffer"),
+        ("[governor]\nfloor = 0\n", "governor.floor"),
+        ("[governor]\nfloor = 4\nceiling = 3\n", "governor.ceiling"),
+        ("[governor]\noverrun = 1.5\n", "governor.overrun"),
+        ("[governor]\nslack = 0.95\n", "governor.slack"),
+        ("[governor]\nslack = nan\n", "governor.slack"),
+        ("[governor]\npatience = 0\n", "governor.patience"),
+        (
+            "[pacing]\nreal_time = false\n[governor]\nenabled = true\n",
+            "governor.enabled = true is outside pacing.real_time = true",
+        ),
+        ("[iox2]\nprefix = \"a b\"\n", "iox2.prefix"),
         ("[ros2]\ndomain_id = 300\n", "ros2.domain_id"),
         ("[ros2]\ndepth = 0\n", "ros2.depth"),
         ("[ros2]\nname = \"no spaces\"\n", "ros2.name"),
@@ -43,4 +57,48 @@ fn discovery_range_is_localhost_unless_asked() {
         fountain::config::node::DiscoveryRange::Subnet
     );
     assert!(parse_node_config("[ros2]\ndiscovery_range = \"wan\"\n", Path::new("x")).is_err());
+}
+
+#[test]
+fn a_mistyped_threshold_is_a_parse_error_naming_the_key() {
+    let e = parse_node_config("[pacing]\nwarn_below_rtf = \"high\"\n", Path::new("x.toml"))
+        .unwrap_err();
+    assert!(matches!(e, NodeConfigError::Parse { .. }), "{e}");
+    assert!(e.to_string().contains("warn_below_rtf"), "{e}");
+}
+
+/// `/diagnostics` uses the configured threshold, not a built-in one.
+#[test]
+fn diagnostics_warn_below_the_configured_real_time_factor() {
+    use fountain::frame::Frame;
+    use fountain::msgs::{DiagnosticStatus, Header};
+    use fountain::node::{PumpMode, Status};
+    use fountain::transport::ros2::diagnostics_message;
+    let status = Status {
+        paused: false,
+        steps_taken: 10,
+        real_time_factor: 0.8,
+        rejected_inputs: 0,
+        pump_mode: PumpMode::Music,
+        points_rate_hz: 30.0,
+        behind_warnings: 0,
+        real_time: true,
+        governor: None,
+    };
+    let level = |threshold: f32| {
+        let m = diagnostics_message(&Frame::default(), &status, threshold, Header::default());
+        let lp = m
+            .status
+            .iter()
+            .find(|s| s.name == "fountain: loop")
+            .unwrap();
+        lp.level
+    };
+    let c = parse_node_config("[pacing]\nwarn_below_rtf = 0.5\n", Path::new("x")).unwrap();
+    assert_eq!(level(c.pacing.warn_below_rtf), DiagnosticStatus::OK);
+    assert_eq!(
+        level(NodeConfig::default().pacing.warn_below_rtf),
+        DiagnosticStatus::WARN
+    );
+    assert_eq!(level(0.0), DiagnosticStatus::OK);
 }

@@ -24,6 +24,8 @@ pub struct NodeConfig {
     pub ros2: Ros2Config,
     /// The iceoryx2 shared-memory adapter.
     pub iox2: Iox2Config,
+    /// The real-time governor.
+    pub governor: GovernorConfig,
 }
 
 /// How the loop keeps time.
@@ -153,6 +155,46 @@ impl Default for Iox2Config {
     }
 }
 
+/// The real-time governor (`[governor]`): with it on, a paced node that overruns its
+/// step budget (the scene's `time.dt` of wall time per step, publishing included)
+/// lowers the solver iterations, down to `floor`, and raises them again, up to
+/// `ceiling`, when there is slack (see [`crate::sim::governor`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GovernorConfig {
+    /// Let the governor choose the iterations (default: `false`; `--governor` turns it
+    /// on). Needs `pacing.real_time`: without pacing there is no budget to keep.
+    pub enabled: bool,
+    /// Fewest iterations it goes down to (default: `1`), `1..=1000`.
+    pub floor: u32,
+    /// Most iterations it goes up to, and where it starts (default: none = the scene's
+    /// `solver.iterations`), `floor..=1000`. The `solver_iterations` parameter sets it
+    /// live.
+    pub ceiling: Option<u32>,
+    /// A step (with its publishing) longer than this share of the budget lowers the
+    /// iterations (default: `0.9`), `slack < overrun <= 1`.
+    pub overrun: f32,
+    /// A step shorter than this share of the budget counts as slack (default: `0.6`),
+    /// `0 < slack < overrun`.
+    pub slack: f32,
+    /// Consecutive slack steps before it raises the iterations by one (default: `10`),
+    /// `1..=100000`.
+    pub patience: u32,
+}
+
+impl Default for GovernorConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            floor: 1,
+            ceiling: None,
+            overrun: 0.9,
+            slack: 0.6,
+            patience: 10,
+        }
+    }
+}
+
 /// Why a node file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeConfigError {
@@ -241,6 +283,40 @@ impl NodeConfig {
         }
         if r.frame_id.is_empty() {
             return bad("ros2.frame_id", "\"\"".into(), "a non-empty frame name");
+        }
+        let g = &self.governor;
+        if !(1..=1000).contains(&g.floor) {
+            return bad("governor.floor", g.floor.to_string(), "1..=1000");
+        }
+        if let Some(c) = g.ceiling
+            && !(g.floor..=1000).contains(&c)
+        {
+            return bad("governor.ceiling", c.to_string(), "governor.floor..=1000");
+        }
+        if !(g.overrun > 0.0 && g.overrun <= 1.0) {
+            return bad(
+                "governor.overrun",
+                g.overrun.to_string(),
+                "0 < overrun <= 1",
+            );
+        }
+        if !(g.slack > 0.0 && g.slack < g.overrun) {
+            return bad(
+                "governor.slack",
+                g.slack.to_string(),
+                "0 < slack < governor.overrun",
+            );
+        }
+        if !(1..=100_000).contains(&g.patience) {
+            return bad("governor.patience", g.patience.to_string(), "1..=100000");
+        }
+        if g.enabled && !self.pacing.real_time {
+            return bad(
+                "governor.enabled",
+                "true".into(),
+                "pacing.real_time = true (the governor keeps real time; \
+                 --as-fast-as-possible has no budget to keep)",
+            );
         }
         let x = &self.iox2;
         for (key, v, max, allowed) in [

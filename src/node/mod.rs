@@ -15,9 +15,10 @@ use std::time::Duration;
 
 pub use inputs::{Input, Rejection};
 
-use crate::config::node::PacingConfig;
+use crate::config::node::{GovernorConfig, PacingConfig};
 use crate::frame::Frame;
 use crate::music::{self, Conductor};
+use crate::sim::governor::{Choice, Governor, GovernorParams};
 use crate::sim::{Pump, World};
 
 /// Wall time for the loop: pacing, step timing and idle waits. Tests inject a mock.
@@ -96,6 +97,39 @@ pub struct Status {
     pub behind_warnings: u32,
     /// Whether the loop is paced to real time.
     pub real_time: bool,
+    /// The real-time governor, when it is on.
+    pub governor: Option<GovernorStatus>,
+}
+
+/// What the real-time governor chose, as of the step being published: the iterations
+/// that step ran with were chosen after the step before it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GovernorStatus {
+    /// Iterations it chose for the next step.
+    pub iterations: u32,
+    /// Fewest iterations it goes down to.
+    pub floor: u32,
+    /// Most iterations it goes up to.
+    pub ceiling: u32,
+    /// Its last choice.
+    pub choice: Choice,
+    /// The last observed step's wall time (publishing included) over the budget `dt`.
+    pub load: f32,
+    /// Times it lowered the iterations.
+    pub lowered: u32,
+    /// Times it raised them.
+    pub raised: u32,
+    /// Steps that overran at the floor (it could not keep real time).
+    pub behind: u64,
+    /// Steps it observed, and the sum of the iterations they ran with (for the mean).
+    pub observed: (u64, u64),
+}
+
+impl GovernorStatus {
+    /// Mean iterations of the observed steps (0 before the first).
+    pub fn mean_iterations(&self) -> f64 {
+        self.observed.1 as f64 / self.observed.0.max(1) as f64
+    }
 }
 
 /// Where sinks and adapters put what they received: validated inputs, and rejections
@@ -167,6 +201,8 @@ pub struct NodeOptions {
     pub points_rate_hz: f64,
     /// Longest idle wait while paused (so inputs are seen quickly).
     pub idle_poll: Duration,
+    /// The real-time governor (default: off). Only a paced node uses it.
+    pub governor: GovernorConfig,
 }
 
 impl Default for NodeOptions {
@@ -177,6 +213,7 @@ impl Default for NodeOptions {
             start_paused: false,
             points_rate_hz: crate::config::node::DEFAULT_POINTS_RATE_HZ,
             idle_poll: Duration::from_millis(5),
+            governor: GovernorConfig::default(),
         }
     }
 }
@@ -202,12 +239,31 @@ pub struct Node<C: NodeClock> {
     /// Whether the music drives the pump: the scene has a score, or a live note came.
     /// Until then a scene without a score keeps its own pump setting.
     music_on: bool,
+    /// The real-time governor, when on and paced.
+    governor: Option<Governor>,
 }
 
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
-    pub fn new(world: World, clock: C, options: NodeOptions) -> Self {
+    pub fn new(mut world: World, clock: C, options: NodeOptions) -> Self {
         let conductor = Conductor::for_scene(world.params());
+        let g = &options.governor;
+        let governor = (g.enabled && options.pacing.real_time).then(|| {
+            let dt = Duration::from_secs_f64(world.params().time.dt as f64);
+            let ceiling = g.ceiling.unwrap_or(world.params().solver.iterations);
+            let governor = Governor::new(GovernorParams {
+                floor: g.floor,
+                overrun: g.overrun,
+                slack: g.slack,
+                patience: g.patience,
+                ..GovernorParams::new(dt, ceiling)
+            });
+            if let Err(e) = world.set_iterations(governor.iterations()) {
+                // The config is validated: 1..=1000 is what the world takes.
+                log::warn!("governor: {e}");
+            }
+            governor
+        });
         let music_on = !conductor.notes().is_empty();
         let status = Status {
             paused: options.start_paused,
@@ -218,6 +274,17 @@ impl<C: NodeClock> Node<C> {
             points_rate_hz: options.points_rate_hz,
             behind_warnings: 0,
             real_time: options.pacing.real_time,
+            governor: governor.as_ref().map(|g| GovernorStatus {
+                iterations: g.iterations(),
+                floor: g.params().floor,
+                ceiling: g.params().ceiling,
+                choice: g.last_choice(),
+                load: 0.0,
+                lowered: 0,
+                raised: 0,
+                behind: 0,
+                observed: (0, 0),
+            }),
         };
         let mut frame = Frame::default();
         frame.capture(&world);
@@ -234,6 +301,7 @@ impl<C: NodeClock> Node<C> {
             last_warning: None,
             conductor,
             music_on,
+            governor,
         }
     }
 
@@ -333,7 +401,21 @@ impl<C: NodeClock> Node<C> {
                 "reset to the initial state".into()
             }
             Input::SetIterations(n) => match self.world.set_iterations(n) {
-                Ok(()) => format!("solver iterations = {n}"),
+                // Under the governor a user's count is its new ceiling (and where it
+                // starts again): the governor may still lower it to keep real time.
+                Ok(()) => match (&mut self.governor, &mut self.status.governor) {
+                    (Some(g), Some(st)) => {
+                        let floor = g.params().floor.min(n);
+                        *g = Governor::new(GovernorParams {
+                            ceiling: n,
+                            floor,
+                            ..g.params().clone()
+                        });
+                        (st.iterations, st.floor, st.ceiling) = (n, floor, n);
+                        format!("solver iterations = {n} (the governor's ceiling)")
+                    }
+                    _ => format!("solver iterations = {n}"),
+                },
                 Err(e) => self.count_rejection(Rejection::new("iterations", e)),
             },
             Input::SetPublishRate(hz) => {
@@ -412,6 +494,45 @@ impl<C: NodeClock> Node<C> {
         self.fan_out();
         let end = self.clock.now();
         self.update_rtf(end);
+        self.govern(end.saturating_sub(start));
+    }
+
+    /// Lets the governor see what the step just taken cost (stepping and publishing:
+    /// both must fit the budget) and applies its choice to the next step. A change goes
+    /// to the sinks as an applied [`Input::SetIterations`], so a recording of a governed
+    /// run re-simulates exactly.
+    fn govern(&mut self, cost: Duration) {
+        let (Some(g), Some(st)) = (&mut self.governor, &mut self.status.governor) else {
+            return;
+        };
+        let ran_with = self.frame.diagnostics.iterations;
+        let before = g.iterations();
+        let next = g.observe(cost);
+        st.choice = g.last_choice();
+        st.iterations = next;
+        st.load = (cost.as_secs_f64() / g.params().budget.as_secs_f64().max(1e-9)) as f32;
+        st.observed.0 += 1;
+        st.observed.1 += u64::from(ran_with);
+        match st.choice {
+            Choice::Lower => st.lowered += 1,
+            Choice::Raise => st.raised += 1,
+            Choice::Behind => st.behind += 1,
+            Choice::Hold => {}
+        }
+        if next != before {
+            log::debug!(
+                "governor: {:?} to {next} iterations (step load {:.2})",
+                st.choice,
+                st.load
+            );
+            let input = Input::SetIterations(next);
+            for s in &mut self.sinks {
+                s.applied(&input);
+            }
+            if let Err(e) = self.world.set_iterations(next) {
+                log::warn!("governor: {e}");
+            }
+        }
     }
 
     /// Sets the pump the conductor wants for the step that starts now.

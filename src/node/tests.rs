@@ -262,3 +262,193 @@ fn a_note_with_a_duration_ends() {
     }
     assert_eq!(n.world().pump().speed, mapping.idle_speed, "back to idle");
 }
+
+/// A sink whose publishing costs `fixed + per_iteration · iterations` of mock time (the
+/// cost of a step that is mostly solve), and which keeps every iteration count it saw
+/// and every input it was told of.
+#[derive(Default)]
+struct Machine {
+    fixed: Duration,
+    per_iteration: Duration,
+    iterations: Vec<u32>,
+    applied: Vec<Input>,
+    statuses: Vec<Option<GovernorStatus>>,
+}
+
+struct MachineSink(Rc<RefCell<Machine>>, MockClock);
+
+impl Sink for MachineSink {
+    fn name(&self) -> &'static str {
+        "machine"
+    }
+    fn publish(&mut self, frame: &Frame, status: &Status, _: &World) -> Result<(), SinkError> {
+        let mut m = self.0.borrow_mut();
+        let its = frame.diagnostics.iterations;
+        m.iterations.push(its);
+        m.statuses.push(status.governor);
+        self.1.advance(m.fixed + m.per_iteration * its);
+        Ok(())
+    }
+    fn applied(&mut self, input: &Input) {
+        self.0.borrow_mut().applied.push(*input);
+    }
+}
+
+fn governed(governor: GovernorConfig) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
+    governed_with(NodeOptions {
+        governor,
+        ..Default::default()
+    })
+}
+
+fn governed_with(options: NodeOptions) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
+    let clock = MockClock::default();
+    let machine = Rc::new(RefCell::new(Machine::default()));
+    let mut n = Node::new(world(), clock.clone(), options);
+    n.add_sink(Box::new(MachineSink(machine.clone(), clock)));
+    n.repace();
+    (n, machine)
+}
+
+/// Steps the node (paced, on the mock clock) until it has taken `steps` more.
+fn run_steps(n: &mut Node<MockClock>, steps: u64) {
+    let end = n.status().steps_taken + steps;
+    let mut guard = 0;
+    while n.status().steps_taken < end {
+        assert!(n.turn());
+        guard += 1;
+        assert!(guard < 1_000_000);
+    }
+}
+
+#[test]
+fn the_governor_lowers_iterations_to_the_floor_on_overrun_and_raises_them_with_slack() {
+    let (mut n, m) = governed(GovernorConfig {
+        enabled: true,
+        floor: 2,
+        ceiling: Some(8),
+        ..Default::default()
+    });
+    let dt = Duration::from_secs_f64(n.world().params().time.dt as f64);
+    assert_eq!(
+        n.world().params().solver.iterations,
+        8,
+        "it starts at the ceiling"
+    );
+    // A machine where even one iteration costs more than the budget.
+    m.borrow_mut().per_iteration = dt;
+    run_steps(&mut n, 10);
+    {
+        let m = m.borrow();
+        assert_eq!(m.iterations[0], 8);
+        // 8 iterations took 8 budgets: 8 · 0.9 / 8 → the floor at once, then it stays.
+        assert!(
+            m.iterations[1..].iter().all(|&i| i == 2),
+            "{:?}",
+            m.iterations
+        );
+        let g = n.status().governor.unwrap();
+        assert_eq!((g.iterations, g.floor, g.ceiling), (2, 2, 8));
+        assert_eq!(g.choice, Choice::Behind);
+        assert_eq!((g.lowered, g.behind), (1, 9));
+        assert!(g.load > 1.9, "{}", g.load);
+        // The change went to the sinks as an input (a recorder logs it).
+        assert_eq!(m.applied, [Input::SetIterations(2)]);
+        // Every frame's status says what the governor chose after the step before.
+        let first = m.statuses[0].unwrap();
+        assert_eq!((first.iterations, first.choice), (8, Choice::Hold));
+        assert_eq!(m.statuses[1].unwrap().iterations, 2);
+    }
+    // Now steps are cheap: one more iteration per `patience` (10) slack steps, up to
+    // the ceiling and no further.
+    m.borrow_mut().per_iteration = Duration::from_micros(10);
+    let start = m.borrow().iterations.len();
+    run_steps(&mut n, 100);
+    let m = m.borrow();
+    let seen = &m.iterations[start..];
+    for k in 0..6 {
+        assert!(
+            seen[10 * k..10 * k + 10].iter().all(|&i| i == 2 + k as u32),
+            "{k}: {seen:?}"
+        );
+    }
+    assert!(seen[60..].iter().all(|&i| i == 8), "{seen:?}");
+    let g = n.status().governor.unwrap();
+    assert_eq!((g.iterations, g.raised, g.choice), (8, 6, Choice::Hold));
+    assert_eq!(m.applied.len(), 7);
+    assert_eq!(m.applied.last(), Some(&Input::SetIterations(8)));
+}
+
+#[test]
+fn the_governor_settles_where_a_step_fits_the_budget() {
+    let (mut n, m) = governed(GovernorConfig {
+        enabled: true,
+        ceiling: Some(16),
+        ..Default::default()
+    });
+    let dt = n.world().params().time.dt as f64;
+    // 0.05 dt fixed and 0.1 dt per iteration: 16 iterations take 1.65 dt (16 · 0.9 /
+    // 1.65 → 8), 8 take 0.85 dt (between slack 0.6 and overrun 0.9: it holds), 9 would
+    // take 0.95 dt. It settles at 8 at once and stays.
+    {
+        let mut m = m.borrow_mut();
+        m.fixed = Duration::from_secs_f64(0.05 * dt);
+        m.per_iteration = Duration::from_secs_f64(dt / 10.0);
+    }
+    run_steps(&mut n, 300);
+    let m = m.borrow();
+    assert_eq!(m.iterations[0], 16);
+    assert!(
+        m.iterations[1..].iter().all(|&i| i == 8),
+        "{:?}",
+        &m.iterations[..60]
+    );
+    let g = n.status().governor.unwrap();
+    assert_eq!((g.iterations, g.lowered, g.raised), (8, 1, 0));
+    // It kept real time: 300 steps in about 300 dt of (mock) wall time.
+    assert!((n.status().real_time_factor - 1.0).abs() < 0.05);
+}
+
+#[test]
+fn without_the_governor_or_without_pacing_the_iterations_never_change() {
+    for pacing in [true, false] {
+        let (mut n, m) = governed_with(NodeOptions {
+            pacing: PacingConfig {
+                real_time: pacing,
+                ..Default::default()
+            },
+            governor: GovernorConfig {
+                enabled: !pacing,
+                ..Default::default()
+            },
+            max_steps: Some(20),
+            ..Default::default()
+        });
+        assert!(n.status().governor.is_none());
+        let scene = n.world().params().solver.iterations;
+        m.borrow_mut().per_iteration = Duration::from_millis(100);
+        assert!(n.run(&AtomicBool::new(false)).is_empty());
+        assert_eq!(n.status().steps_taken, 20);
+        assert!(m.borrow().iterations.iter().all(|&i| i == scene));
+        assert!(m.borrow().applied.is_empty());
+    }
+}
+
+#[test]
+fn a_user_iteration_count_becomes_the_governors_ceiling() {
+    let (mut n, m) = governed(GovernorConfig {
+        enabled: true,
+        floor: 3,
+        ceiling: Some(6),
+        ..Default::default()
+    });
+    n.apply(Input::SetIterations(12));
+    let g = n.status().governor.unwrap();
+    assert_eq!((g.iterations, g.floor, g.ceiling), (12, 3, 12));
+    run_steps(&mut n, 1);
+    assert_eq!(m.borrow().iterations, [12]);
+    // Below the floor: the floor follows it down.
+    n.apply(Input::SetIterations(2));
+    let g = n.status().governor.unwrap();
+    assert_eq!((g.floor, g.ceiling), (2, 2));
+}

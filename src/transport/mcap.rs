@@ -83,6 +83,10 @@ pub struct RecorderOptions {
     pub markers_rate_hz: f64,
     /// Log-time clock (default simulation time).
     pub time_base: TimeBase,
+    /// `/diagnostics` warns below this real-time factor (default
+    /// [`DEFAULT_WARN_BELOW_RTF`](crate::config::node::DEFAULT_WARN_BELOW_RTF); the node
+    /// passes its `pacing.warn_below_rtf`).
+    pub warn_below_rtf: f32,
 }
 
 impl Default for RecorderOptions {
@@ -97,6 +101,7 @@ impl Default for RecorderOptions {
             diagnostics_rate_hz: 1.0,
             markers_rate_hz: 1.0,
             time_base: TimeBase::Simulation,
+            warn_below_rtf: crate::config::node::DEFAULT_WARN_BELOW_RTF,
         }
     }
 }
@@ -403,7 +408,8 @@ impl Recorder {
             t,
             1.0 / self.options.diagnostics_rate_hz,
         ) {
-            let msg = diagnostics_message(frame, status, 0.9, header.clone());
+            let msg =
+                diagnostics_message(frame, status, self.options.warn_below_rtf, header.clone());
             self.write(c.diagnostics, lt, &msg)?;
         }
         if due(

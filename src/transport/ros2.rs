@@ -123,6 +123,8 @@ pub struct Ros2Sink {
     decimation: usize,
     diagnostics_period: f64,
     markers_period: f64,
+    /// `/diagnostics` warns below this real-time factor (`pacing.warn_below_rtf`).
+    warn_below_rtf: f32,
     last: [Option<f64>; 3],
     dropped: u64,
     /// Clouds published and the wall time building and sending them took.
@@ -323,6 +325,7 @@ impl Ros2Sink {
             decimation: config.points.decimation as usize,
             diagnostics_period: 1.0 / r.diagnostics_rate_hz,
             markers_period: 1.0 / r.markers_rate_hz,
+            warn_below_rtf: config.pacing.warn_below_rtf,
             last: [None; 3],
             dropped: 0,
             points_cost: (0, std::time::Duration::ZERO),
@@ -486,7 +489,7 @@ pub fn diagnostics_message(
         ],
     };
     let behind = status.real_time && status.real_time_factor < warn_below_rtf;
-    let lp = DiagnosticStatus {
+    let mut lp = DiagnosticStatus {
         level: if behind {
             DiagnosticStatus::WARN
         } else {
@@ -522,6 +525,20 @@ pub fn diagnostics_message(
             ),
         ],
     };
+    match &status.governor {
+        None => lp.values.push(kv("governor", "off".into())),
+        Some(g) => lp.values.extend([
+            kv("governor", format!("{:?}", g.choice).to_lowercase()),
+            kv("governor_iterations", g.iterations.to_string()),
+            kv("governor_floor", g.floor.to_string()),
+            kv("governor_ceiling", g.ceiling.to_string()),
+            kv(
+                "governor_mean_iterations",
+                format!("{:.2}", g.mean_iterations()),
+            ),
+            kv("step_load", format!("{:.3}", g.load)),
+        ]),
+    }
     DiagnosticArray {
         header,
         status: vec![solver, lp],
@@ -640,7 +657,7 @@ impl Sink for Ros2Sink {
             self.points_cost.1 += started.elapsed();
         }
         if self.due(DIAGNOSTICS, t, self.diagnostics_period) {
-            let msg = diagnostics_message(frame, status, 0.9, header.clone());
+            let msg = diagnostics_message(frame, status, self.warn_below_rtf, header.clone());
             Self::send(&mut self.dropped, &self.diagnostics, msg, "/diagnostics")?;
         }
         if self.due(MARKERS, t, self.markers_period) {
