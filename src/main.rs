@@ -759,40 +759,95 @@ fn progress_bar(len: u64, quiet: bool) -> ProgressBar {
 
 fn render(args: RenderArgs) -> Result<()> {
     use fountain::render::{
-        FrameWriter, RenderOptions, Renderer, Selection, SimulationFrames, open_mcap_frames,
-        render_frames,
-    };
-    if let Some(path) = &args.mcap {
-        open_mcap_frames(path)?;
-    }
-    let (Some(scene), Some(steps)) = (args.scene.clone(), args.steps) else {
-        anyhow::bail!("give --scene FILE --steps N (or --mcap FILE.mcap)");
+        FrameSource, FrameWriter, RecordingFrames, RenderOptions, Renderer, Selection,
+        SimulationFrames, render_frames,
     };
     let selection = match (args.frame, args.every) {
         (Some(k), _) => Selection::Step(k),
         (None, Some(k)) => Selection::Every(k),
         (None, None) => Selection::Last,
     };
-    if let Selection::Step(k) = selection
-        && k >= steps
-    {
-        anyhow::bail!(
-            "--frame {k} is beyond the run: --steps {steps} gives frames 0 to {}",
-            steps - 1
-        );
-    }
     let pool = thread_pool(args.threads)?;
-    let world = load_world(&WorldArgs {
-        scene,
-        seed: args.seed,
-        threads: args.threads,
-    })?;
-    let spacing = world.params().fluid.spacing;
-    let dt = world.params().time.dt as f64;
-    let name = world.params().name.clone();
-    let particles = world.len();
-    let mut source = SimulationFrames::new(world, steps);
-    let mut opts = RenderOptions::new(fountain::render::FrameSource::basin(&source));
+    // What the picture needs besides the frames: spacing (the default radius), dt (the
+    // GIF's delay), a name, the particle count, and the frames the run holds.
+    let (mut source, spacing, dt, name, particles, run_steps): (
+        Box<dyn FrameSource + Send>,
+        f32,
+        f64,
+        String,
+        usize,
+        u64,
+    ) = if let Some(path) = &args.mcap {
+        let rec = RecordingFrames::open(path)?;
+        if rec.unfinished() {
+            eprintln!(
+                "warning: {} was not finished (its recorder stopped hard): drawing the frames up to its last complete chunk",
+                path.display()
+            );
+        }
+        let frames = rec.len_hint().unwrap_or(0);
+        if let Selection::Step(k) = selection {
+            let steps = rec.steps();
+            if !steps.contains(&k) {
+                anyhow::bail!(
+                    "--frame {k} is not in {}: its {} point cloud(s) hold steps {} to {}",
+                    path.display(),
+                    steps.len(),
+                    steps.iter().min().unwrap_or(&0),
+                    steps.iter().max().unwrap_or(&0),
+                );
+            }
+        }
+        let (spacing, dt, name) = match rec.scene() {
+            // A decimated cloud keeps one particle in `decimation`: bigger spheres fill
+            // the same volume.
+            Some(s) => (
+                s.fluid.spacing * (rec.decimation() as f32).cbrt(),
+                s.time.dt as f64,
+                s.name.clone(),
+            ),
+            None if args.radius.is_some() => (0.0, 1.0 / 60.0, path.display().to_string()),
+            None => anyhow::bail!(
+                "{} holds no readable scene, so the particle size is unknown: give --radius M",
+                path.display()
+            ),
+        };
+        (Box::new(rec), spacing, dt, name, 0, frames)
+    } else {
+        let (Some(scene), Some(steps)) = (args.scene.clone(), args.steps) else {
+            anyhow::bail!("give --scene FILE --steps N (or --mcap FILE.mcap)");
+        };
+        if let Selection::Step(k) = selection
+            && k >= steps
+        {
+            anyhow::bail!(
+                "--frame {k} is beyond the run: --steps {steps} gives frames 0 to {}",
+                steps - 1
+            );
+        }
+        let world = load_world(&WorldArgs {
+            scene,
+            seed: args.seed,
+            threads: args.threads,
+        })?;
+        let spacing = world.params().fluid.spacing;
+        let dt = world.params().time.dt as f64;
+        let name = world.params().name.clone();
+        let particles = world.len();
+        let run_steps = match selection {
+            Selection::Step(k) => k + 1,
+            _ => steps,
+        };
+        (
+            Box::new(SimulationFrames::new(world, steps)),
+            spacing,
+            dt,
+            name,
+            particles,
+            run_steps,
+        )
+    };
+    let mut opts = RenderOptions::new(source.basin());
     opts.size = args.size;
     opts.camera = fountain::render::Camera {
         azimuth_deg: args.azimuth,
@@ -812,14 +867,12 @@ fn render(args: RenderArgs) -> Result<()> {
         matches!(selection, Selection::Every(_)),
         delay_cs,
     )?;
-    let run_steps = match selection {
-        Selection::Step(k) => k + 1,
-        _ => steps,
-    };
     let bar = progress_bar(run_steps, args.quiet);
     bar.set_message(name.clone());
+    let mut particles = particles;
     let times = pool.install(|| {
-        render_frames(&mut source, selection, &mut renderer, &mut out, |_| {
+        render_frames(source.as_mut(), selection, &mut renderer, &mut out, |f| {
+            particles = f.particles.len();
             bar.inc(1)
         })
     })?;

@@ -246,14 +246,183 @@ fn bad_render_flags_and_outputs_get_clear_errors() {
     );
 }
 
+/// Records `steps` steps of the small scene with `fountain simulate -o`.
+fn record(d: &Path, steps: &str) -> PathBuf {
+    let mcap = d.join("run.mcap");
+    ok(&[
+        "simulate",
+        "--scene",
+        "config/small.toml",
+        "--steps",
+        steps,
+        "-q",
+        "-o",
+        s(&mcap),
+    ]);
+    mcap
+}
+
 #[test]
-fn render_from_a_recording_says_it_is_not_available_yet() {
+fn a_frame_drawn_from_a_recording_is_the_frame_drawn_from_the_scene() {
     let d = dir("render-mcap");
-    fails_with(
-        &["render", "--mcap", "run.mcap", "-o", s(&d.join("x.png"))],
-        "cannot read run.mcap: reading MCAP recordings is not available yet",
+    let mcap = record(&d, "6");
+    for (frame, color) in [("3", "id"), ("5", "speed")] {
+        let (from_scene, from_mcap) = (d.join(format!("scene{frame}.png")), d.join("mcap.png"));
+        ok(&[
+            &SMALL[..],
+            &["--steps", "6", "--frame", frame, "--color-by", color],
+            &["-q", "-o", s(&from_scene)],
+        ]
+        .concat());
+        ok(&[
+            "render",
+            "--mcap",
+            s(&mcap),
+            "--size",
+            "160x120",
+            "--frame",
+            frame,
+            "--color-by",
+            color,
+            "-q",
+            "-o",
+            s(&from_mcap),
+        ]);
+        let (a, b) = (png(&from_scene), png(&from_mcap));
+        assert!(a.pixels().any(|p| p.0 != fountain::render::BACKGROUND));
+        assert_eq!(a, b, "frame {frame} by {color}");
+    }
+    // The last frame by default, and --every K picks steps 0, K, 2K, ... of the recording.
+    let (last, frame5) = (d.join("last.png"), d.join("scene5.png"));
+    ok(&[
+        "render",
+        "--mcap",
+        s(&mcap),
+        "--size",
+        "160x120",
+        "--color-by",
+        "speed",
+        "-q",
+        "-o",
+        s(&last),
+    ]);
+    assert_eq!(png(&last), png(&frame5));
+    let out = d.join("frames");
+    ok(&[
+        "render",
+        "--mcap",
+        s(&mcap),
+        "--size",
+        "64x48",
+        "--every",
+        "2",
+        "-q",
+        "-o",
+        s(&out),
+    ]);
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        ["frame_000000.png", "frame_000002.png", "frame_000004.png"]
     );
-    assert!(!d.join("x.png").exists());
+}
+
+/// Not MCAP, cut before its first message, or asked for a frame it lacks: an error. Cut
+/// mid-file (a killed recorder): the frames up to the last complete chunk, and a warning.
+#[test]
+fn broken_recordings_get_clear_errors_and_a_truncated_one_draws_what_it_holds() {
+    let d = dir("render-mcap-errors");
+    let mcap = record(&d, "4");
+    let bytes = std::fs::read(&mcap).unwrap();
+    let o = d.join("x.png");
+    let o = s(&o);
+    let write = |name: &str, data: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, data).unwrap();
+        p
+    };
+    let render = |p: &Path| {
+        vec!["render", "--mcap", s(p), "--size", "64x48", "-q", "-o", o]
+            .into_iter()
+            .map(String::from)
+            .collect::<Vec<_>>()
+    };
+    let fails = |args: Vec<String>, needle: &str| {
+        fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), needle)
+    };
+    fails(
+        render(Path::new("/nonexistent/run.mcap")),
+        "cannot read /nonexistent/run.mcap",
+    );
+    let toml = write("scene.mcap", b"[time]\ndt = 0.01\n");
+    fails(render(&toml), "is not an MCAP file");
+    let head = write("head.mcap", &bytes[..40.min(bytes.len())]);
+    fails(render(&head), "head.mcap");
+    // --frame beyond the recording names its last frame.
+    let mut args = render(&mcap);
+    args.extend(["--frame".into(), "9".into()]);
+    fails(args, "--frame 9 is not in");
+    let mut args = render(&mcap);
+    args.extend(["--frame".into(), "9".into()]);
+    fails(args, "its 4 point cloud(s) hold steps 0 to 3");
+    assert!(!Path::new(o).exists());
+    // Cut mid-file: the reader stops at the torn chunk. With 4 MB chunks the small
+    // scene's 4 clouds share one chunk, so cut chunks of one message each instead.
+    let small_chunks = d.join("chunks.mcap");
+    ok(&[
+        "simulate",
+        "--scene",
+        "config/small.toml",
+        "--steps",
+        "4",
+        "-q",
+        "--chunk-size",
+        "1000",
+        "-o",
+        s(&small_chunks),
+    ]);
+    let whole = std::fs::read(&small_chunks).unwrap();
+    let torn = write("torn.mcap", &whole[..whole.len() * 3 / 5]);
+    let out = fountain(&render(&torn).iter().map(String::as_str).collect::<Vec<_>>());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("was not finished"), "{err}");
+    assert!(
+        png(Path::new(o))
+            .pixels()
+            .any(|p| p.0 != fountain::render::BACKGROUND)
+    );
+    std::fs::remove_file(o).unwrap();
+}
+
+#[test]
+fn a_recording_without_point_clouds_or_density_names_what_it_has() {
+    // A recording of a node stopped before its first step: channels, no messages.
+    use fountain::transport::mcap::{Recorder, RecorderOptions, RecordingInfo};
+    let d = dir("mcap-topics");
+    let path = d.join("other.mcap");
+    let info = RecordingInfo {
+        scene_text: std::fs::read_to_string("config/small.toml").unwrap(),
+        scene_path: "config/small.toml".into(),
+        seed: 7,
+    };
+    let mut rec = Recorder::create(&path, &info, RecorderOptions::default()).unwrap();
+    rec.finish_file().unwrap();
+    drop(rec);
+    let o = d.join("x.png");
+    fails_with(
+        &["render", "--mcap", s(&path), "-o", s(&o)],
+        "has no /fountain/points messages (topics: none)",
+    );
+    fails_with(
+        &["plot", "--mcap", s(&path), "-o", s(&o)],
+        "has no /fountain/density messages (topics: none)",
+    );
+    assert!(!o.exists());
 }
 
 /// Writes a real diagnostics CSV with `fountain simulate`.
@@ -309,6 +478,36 @@ fn plot_draws_a_png_from_the_csv_that_simulate_writes() {
 }
 
 #[test]
+fn plot_draws_a_png_from_the_density_messages_of_a_recording() {
+    let d = dir("plot-mcap");
+    let mcap = record(&d, "12");
+    let csv = diagnostics(&d, "12");
+    let (from_mcap, from_csv) = (d.join("mcap.png"), d.join("csv.png"));
+    let plot = |input: &str, file: &Path, out: &Path| {
+        ok(&[
+            "plot",
+            input,
+            s(file),
+            "--size",
+            "800x600",
+            "--title",
+            "t",
+            "-o",
+            s(out),
+        ])
+    };
+    plot("--mcap", &mcap, &from_mcap);
+    plot("--diagnostics", &csv, &from_csv);
+    let img = png(&from_mcap);
+    assert_eq!(img.dimensions(), (800, 600));
+    let mean = img.pixels().filter(|p| p.0 == [31, 119, 180]).count();
+    assert!(mean > 100, "{mean}");
+    // The same run: the same curves as from its CSV (which holds the same densities,
+    // iterations and steps; the rest density is 1000 in both).
+    assert_eq!(img, png(&from_csv));
+}
+
+#[test]
 fn broken_plot_inputs_get_clear_errors_and_no_output() {
     let d = dir("plot-errors");
     let good = std::fs::read_to_string(diagnostics(&d, "3")).unwrap();
@@ -344,7 +543,11 @@ fn broken_plot_inputs_get_clear_errors_and_no_output() {
     fails_with(&["plot", "--diagnostics", s(&empty), "-o", o], "line 1");
     fails_with(
         &["plot", "--mcap", "run.mcap", "-o", o],
-        "cannot read run.mcap: reading MCAP recordings is not available yet",
+        "cannot read run.mcap",
+    );
+    fails_with(
+        &["plot", "--mcap", s(&header), "-o", o],
+        "header.csv is not an MCAP file",
     );
     fails_with(&["plot", "-o", o], "--diagnostics");
     fails_with(

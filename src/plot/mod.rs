@@ -1,12 +1,13 @@
 //! The density plot: mean density per frame against the rest density (the paper's Figs. 2
 //! and 6), the density error and the solver iterations, as one PNG.
 //!
-//! Rows come in as a [`DiagnosticsSeries`]: from a diagnostics CSV ([`read_csv`]) now,
-//! from the `/fountain/density` messages of a recording later. Text is drawn with DejaVu
+//! Rows come in as a [`DiagnosticsSeries`]: from a diagnostics CSV ([`read_csv`]) or
+//! from the `/fountain/density` messages of an MCAP recording ([`read_mcap`]). Text is drawn with DejaVu
 //! Sans, embedded in the binary (`src/plot/fonts/`, Bitstream Vera licence), so plotting
 //! needs no system fonts.
 
 mod csv;
+mod mcap;
 
 use std::path::{Path, PathBuf};
 
@@ -14,8 +15,9 @@ use image::RgbImage;
 use plotters::prelude::*;
 
 pub use csv::{CsvError, parse_csv, read_csv};
+pub use mcap::{read_mcap, series_from_density};
 
-use crate::render::{McapNotAvailable, Size, write_png};
+use crate::render::{Size, write_png};
 
 /// One step's diagnostics: the columns of [`CSV_HEADER`](crate::offline::CSV_HEADER).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -53,11 +55,6 @@ pub struct DiagnosticsSeries {
     pub rest_density: f32,
     /// One row per step.
     pub rows: Vec<DiagnosticsRow>,
-}
-
-/// Reads the diagnostics of a recording: not available yet (see [`McapNotAvailable`]).
-pub fn read_mcap(path: &Path) -> Result<DiagnosticsSeries, McapNotAvailable> {
-    Err(McapNotAvailable { path: path.into() })
 }
 
 /// Why a plot could not be made.

@@ -34,9 +34,7 @@ pub use raster::{
     BACKGROUND, BASIN_LINE, DEFAULT_PARTICLE_RADIUS, InvalidSize, MAX_SIDE, RenderOptions,
     Renderer, Size,
 };
-pub use source::{
-    FrameSource, McapNotAvailable, Selection, SimulationFrames, SourceError, open_mcap_frames,
-};
+pub use source::{FrameSource, RecordingFrames, Selection, SimulationFrames, SourceError};
 
 use crate::frame::Frame;
 

@@ -630,6 +630,28 @@ pub enum ReadError {
         /// The topics it has.
         topics: String,
     },
+    /// No message on the topic a reader needs.
+    #[error("{path} has no {topic} messages (topics: {topics})")]
+    MissingTopic {
+        /// The file.
+        path: PathBuf,
+        /// The topic wanted.
+        topic: String,
+        /// The topics it has.
+        topics: String,
+    },
+    /// A message that cannot be decoded, or does not hold what its topic should.
+    #[error("{path}: the {topic} message of frame {sequence} cannot be read: {message}")]
+    BadMessage {
+        /// The file.
+        path: PathBuf,
+        /// Its topic.
+        topic: String,
+        /// Its frame index (MCAP sequence).
+        sequence: u32,
+        /// What is wrong with it.
+        message: String,
+    },
 }
 
 /// One recorded message.
@@ -765,6 +787,52 @@ impl Recording {
                 topics.into_iter().collect::<Vec<_>>().join(", ")
             },
         })
+    }
+
+    /// The messages of `topic`, in file order; an error naming the recorded topics if
+    /// there are none.
+    pub fn require_topic(
+        &self,
+        topic: &str,
+        path: &Path,
+    ) -> Result<Vec<&RecordedMessage>, ReadError> {
+        let found: Vec<&RecordedMessage> =
+            self.messages.iter().filter(|m| m.topic == topic).collect();
+        if !found.is_empty() {
+            return Ok(found);
+        }
+        let topics = self.topics();
+        Err(ReadError::MissingTopic {
+            path: path.to_path_buf(),
+            topic: topic.into(),
+            topics: if topics.is_empty() {
+                "none".into()
+            } else {
+                topics.into_keys().collect::<Vec<_>>().join(", ")
+            },
+        })
+    }
+
+    /// Decodes every message of `topic` as `M`, with its frame index; an error names the
+    /// first that does not decode.
+    pub fn decode_topic<M: for<'de> Deserialize<'de>>(
+        &self,
+        topic: &str,
+        path: &Path,
+    ) -> Result<Vec<(u32, M)>, ReadError> {
+        self.require_topic(topic, path)?
+            .into_iter()
+            .map(|m| {
+                msgs::decode(&m.data)
+                    .map(|d| (m.sequence, d))
+                    .map_err(|e| ReadError::BadMessage {
+                        path: path.to_path_buf(),
+                        topic: topic.into(),
+                        sequence: m.sequence,
+                        message: e.to_string(),
+                    })
+            })
+            .collect()
     }
 
     /// The recorded topic prefix (default `/fountain`).

@@ -426,6 +426,71 @@ pub fn point_cloud(particles: &[Particle], decimation: usize, header: Header) ->
     }
 }
 
+/// The particles of a `/fountain/points` cloud, the inverse of [`point_cloud`] (into
+/// `out`, reusing its buffer). Refuses a cloud whose layout is not the one
+/// [`point_cloud`] writes (the 8 fields in order, 32-byte little-endian points) or whose
+/// data does not hold `height · width` points; the error says what differs.
+pub fn particles_from_cloud(cloud: &PointCloud2, out: &mut Vec<Particle>) -> Result<(), String> {
+    let names = ["x", "y", "z", "density", "vx", "vy", "vz", "rgb"];
+    let layout_ok = cloud.fields.len() == names.len()
+        && cloud
+            .fields
+            .iter()
+            .zip(names)
+            .enumerate()
+            .all(|(i, (f, n))| {
+                f.name == n
+                    && f.offset == 4 * i as u32
+                    && f.datatype == PointField::FLOAT32
+                    && f.count == 1
+            });
+    if !layout_ok {
+        let got: Vec<&str> = cloud.fields.iter().map(|f| f.name.as_str()).collect();
+        return Err(format!(
+            "fields {got:?} are not the fountain's {names:?} (FLOAT32 at offsets 0, 4, ..., 28)"
+        ));
+    }
+    if cloud.is_bigendian || cloud.point_step != 32 {
+        return Err(format!(
+            "points are {} bytes{}, not 32 little-endian bytes",
+            cloud.point_step,
+            if cloud.is_bigendian {
+                " big-endian"
+            } else {
+                ""
+            }
+        ));
+    }
+    let n = cloud.height as u64 * cloud.width as u64;
+    if cloud.data.len() as u64 != n * 32 || cloud.row_step as u64 != cloud.width as u64 * 32 {
+        return Err(format!(
+            "{} × {} points need {} data bytes in rows of {}, the cloud has {} in rows of {}",
+            cloud.height,
+            cloud.width,
+            n * 32,
+            cloud.width as u64 * 32,
+            cloud.data.len(),
+            cloud.row_step
+        ));
+    }
+    out.clear();
+    out.extend(cloud.data.chunks_exact(32).map(|b| {
+        let w = |i: usize| u32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
+        let f = |i: usize| f32::from_bits(w(i));
+        Particle {
+            x: f(0),
+            y: f(1),
+            z: f(2),
+            density: f(3),
+            vx: f(4),
+            vy: f(5),
+            vz: f(6),
+            rgb: w(7),
+        }
+    }));
+    Ok(())
+}
+
 /// `/fountain/density` for a frame.
 pub fn density_message(frame: &Frame, status: &Status, header: Header) -> DensityDiagnostics {
     let d = &frame.diagnostics;
@@ -735,5 +800,68 @@ impl Sink for Ros2Sink {
             self.dropped
         );
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cloud_decodes_back_to_its_particles_and_a_foreign_layout_is_refused() {
+        let ps: Vec<Particle> = (0..5)
+            .map(|i| Particle {
+                x: i as f32,
+                y: -0.5,
+                z: 1e-3 * i as f32,
+                density: 998.0,
+                vx: 0.1,
+                vy: f32::NAN,
+                vz: -2.0,
+                rgb: 0x00ff_8000 + i,
+            })
+            .collect();
+        let cloud = point_cloud(&ps, 2, Header::default());
+        let bytes = msgs::encode(&cloud).unwrap();
+        let mut out = vec![Particle::default(); 9];
+        particles_from_cloud(&msgs::decode(&bytes).unwrap(), &mut out).unwrap();
+        assert_eq!(out.len(), 3);
+        for (a, b) in out.iter().zip(ps.iter().step_by(2)) {
+            assert_eq!(bits(a), bits(b), "bit-for-bit, NaN included");
+        }
+        let mut bad = cloud.clone();
+        bad.fields.swap(0, 1);
+        assert!(
+            particles_from_cloud(&bad, &mut out)
+                .unwrap_err()
+                .contains("fields")
+        );
+        let mut bad = cloud.clone();
+        bad.data.pop();
+        assert!(
+            particles_from_cloud(&bad, &mut out)
+                .unwrap_err()
+                .contains("data bytes")
+        );
+        let mut bad = cloud;
+        bad.point_step = 16;
+        assert!(
+            particles_from_cloud(&bad, &mut out)
+                .unwrap_err()
+                .contains("16 bytes")
+        );
+    }
+
+    fn bits(p: &Particle) -> [u32; 8] {
+        [
+            p.x.to_bits(),
+            p.y.to_bits(),
+            p.z.to_bits(),
+            p.density.to_bits(),
+            p.vx.to_bits(),
+            p.vy.to_bits(),
+            p.vz.to_bits(),
+            p.rgb,
+        ]
     }
 }
