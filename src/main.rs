@@ -195,16 +195,20 @@ fn run(args: RunArgs) -> Result<()> {
             (false, _) => ", as fast as possible".into(),
         }
     );
+    let started = std::time::Instant::now();
     let errors = node.run(&stop);
+    let wall = started.elapsed().as_secs_f64();
     for e in &errors {
         log::error!("{e}");
     }
     let s = node.status();
     log::info!(
-        "stopped after {} steps (real-time factor {:.2}, {} inputs rejected)",
+        "stopped after {} steps (real-time factor {:.2}, {} inputs rejected); {:.2} simulated s in {:.2} wall s",
         s.steps_taken,
         s.real_time_factor,
-        s.rejected_inputs
+        s.rejected_inputs,
+        node.world().time(),
+        wall,
     );
     if let Some(g) = &s.governor {
         log::info!(

@@ -241,12 +241,17 @@ pub struct Node<C: NodeClock> {
     music_on: bool,
     /// The real-time governor, when on and paced.
     governor: Option<Governor>,
+    /// An input made before any sink was added (the governor's starting count, when it
+    /// is not the scene's), told to the sinks before the first step so a recording
+    /// holds it.
+    unannounced: Option<Input>,
 }
 
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
     pub fn new(mut world: World, clock: C, options: NodeOptions) -> Self {
         let conductor = Conductor::for_scene(world.params());
+        let scene_iterations = world.params().solver.iterations;
         let g = &options.governor;
         let governor = (g.enabled && options.pacing.real_time).then(|| {
             let dt = Duration::from_secs_f64(world.params().time.dt as f64);
@@ -301,6 +306,11 @@ impl<C: NodeClock> Node<C> {
             last_warning: None,
             conductor,
             music_on,
+            unannounced: governor
+                .as_ref()
+                .map(Governor::iterations)
+                .filter(|&n| n != scene_iterations)
+                .map(Input::SetIterations),
             governor,
         }
     }
@@ -481,6 +491,11 @@ impl<C: NodeClock> Node<C> {
     /// Takes one step now, publishes it, and updates timing and the real-time factor.
     pub fn step(&mut self) {
         self.step_once = false;
+        if let Some(input) = self.unannounced.take() {
+            for s in &mut self.sinks {
+                s.applied(&input);
+            }
+        }
         if self.status.pump_mode == PumpMode::Music && self.music_on {
             self.play_music();
         }

@@ -352,8 +352,12 @@ fn the_governor_lowers_iterations_to_the_floor_on_overrun_and_raises_them_with_s
         assert_eq!(g.choice, Choice::Behind);
         assert_eq!((g.lowered, g.behind), (1, 9));
         assert!(g.load > 1.9, "{}", g.load);
-        // The change went to the sinks as an input (a recorder logs it).
-        assert_eq!(m.applied, [Input::SetIterations(2)]);
+        // The starting count (the ceiling, not the scene's) and the change went to the
+        // sinks as inputs (a recorder logs them).
+        assert_eq!(
+            m.applied,
+            [Input::SetIterations(8), Input::SetIterations(2)]
+        );
         // Every frame's status says what the governor chose after the step before.
         let first = m.statuses[0].unwrap();
         assert_eq!((first.iterations, first.choice), (8, Choice::Hold));
@@ -375,7 +379,7 @@ fn the_governor_lowers_iterations_to_the_floor_on_overrun_and_raises_them_with_s
     assert!(seen[60..].iter().all(|&i| i == 8), "{seen:?}");
     let g = n.status().governor.unwrap();
     assert_eq!((g.iterations, g.raised, g.choice), (8, 6, Choice::Hold));
-    assert_eq!(m.applied.len(), 7);
+    assert_eq!(m.applied.len(), 8);
     assert_eq!(m.applied.last(), Some(&Input::SetIterations(8)));
 }
 
@@ -451,4 +455,59 @@ fn a_user_iteration_count_becomes_the_governors_ceiling() {
     n.apply(Input::SetIterations(2));
     let g = n.status().governor.unwrap();
     assert_eq!((g.floor, g.ceiling), (2, 2));
+}
+
+/// The governor's choices depend on wall time, so a recording must carry them: each is
+/// recorded as an input and a re-simulation replays the run bit for bit.
+#[test]
+fn a_governed_run_recorded_to_mcap_resimulates_exactly() {
+    use crate::transport::mcap::{Recorder, RecorderOptions, Recording, RecordingInfo, resimulate};
+    let text = std::fs::read_to_string("config/small.toml").unwrap();
+    let scene = crate::config::parse_scene(&text, std::path::Path::new("small")).unwrap();
+    let clock = MockClock::default();
+    let machine = Rc::new(RefCell::new(Machine::default()));
+    let mut n = Node::new(
+        World::new(scene.clone()).unwrap(),
+        clock.clone(),
+        NodeOptions {
+            governor: GovernorConfig {
+                enabled: true,
+                floor: 2,
+                ceiling: Some(6),
+                patience: 3,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    );
+    n.add_sink(Box::new(MachineSink(machine.clone(), clock)));
+    let path = std::env::temp_dir().join(format!("fountain-governed-{}.mcap", std::process::id()));
+    let info = RecordingInfo {
+        scene_text: text,
+        scene_path: "config/small.toml".into(),
+        seed: scene.seed,
+    };
+    n.add_sink(Box::new(
+        Recorder::create(&path, &info, RecorderOptions::default()).unwrap(),
+    ));
+    n.repace();
+    let dt = Duration::from_secs_f64(scene.time.dt as f64);
+    machine.borrow_mut().per_iteration = dt;
+    run_steps(&mut n, 4);
+    machine.borrow_mut().per_iteration = Duration::ZERO;
+    run_steps(&mut n, 12);
+    assert!(n.finish().is_empty());
+    let changes = machine.borrow().applied.len();
+    assert!(changes >= 3, "{:?}", machine.borrow().iterations);
+    let report = resimulate(&Recording::open(&path).unwrap()).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(report.divergence, None);
+    // The starting ceiling (not the scene's 4) is recorded before frame 0; a change made
+    // after the last step has no frame to precede, so re-simulation does not need it.
+    assert_eq!(report.frames, 16);
+    assert!(
+        (changes as u32 - 1..=changes as u32).contains(&report.inputs),
+        "{report:?}"
+    );
+    assert_eq!(report.density_checked, 16);
 }
