@@ -290,7 +290,8 @@ pub struct RenderArgs {
     /// Steps to simulate; frame K is the state after step K (0-based).
     #[arg(long, requires = "scene", value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: Option<u64>,
-    /// Draw the frames of a recording instead (not available yet).
+    /// Draw the /fountain/points clouds of a recording instead (from `simulate -o` or
+    /// `run --record`).
     #[arg(long, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
     /// Override the scene's seed.
@@ -372,7 +373,8 @@ pub struct PlotArgs {
     /// A diagnostics CSV, as `fountain simulate --diagnostics` writes it.
     #[arg(long, value_name = "FILE.csv")]
     pub diagnostics: Option<PathBuf>,
-    /// The /fountain/density messages of a recording instead (not available yet).
+    /// The /fountain/density messages of a recording instead (they carry the rest
+    /// density).
     #[arg(long, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
     /// Rest density the CSV's densities are measured against, kg/m^3 (the CSV does not
