@@ -200,6 +200,8 @@ fn status() -> Status {
         points_rate_hz: 0.0,
         behind_warnings: 0,
         real_time: false,
+        failed_sinks: Vec::new(),
+        governor: None,
     }
 }
 

@@ -322,7 +322,8 @@ pub struct RenderArgs {
     /// Steps to simulate; frame K is the state after step K (0-based).
     #[arg(long, requires = "scene", value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: Option<u64>,
-    /// Draw the frames of a recording instead (not available yet).
+    /// Draw the /fountain/points clouds of a recording instead (from `simulate -o` or
+    /// `run --record`).
     #[arg(long, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
     /// Override the scene's seed.
@@ -404,7 +405,8 @@ pub struct PlotArgs {
     /// A diagnostics CSV, as `fountain simulate --diagnostics` writes it.
     #[arg(long, value_name = "FILE.csv")]
     pub diagnostics: Option<PathBuf>,
-    /// The /fountain/density messages of a recording instead (not available yet).
+    /// The /fountain/density messages of a recording instead (they carry the rest
+    /// density).
     #[arg(long, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
     /// Rest density the CSV's densities are measured against, kg/m^3 (the CSV does not
@@ -447,6 +449,10 @@ pub struct RunArgs {
     /// Turn the iceoryx2 shared-memory adapter off (iox2.enabled = false).
     #[arg(long)]
     pub no_iox2: bool,
+    /// Keep real time by letting the governor lower the solver iterations when a step
+    /// overruns and raise them with slack (governor.enabled = true; see config/node.toml).
+    #[arg(long, conflicts_with = "as_fast_as_possible")]
+    pub governor: bool,
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
     #[arg(long, value_name = "PREFIX")]
     pub iox2_prefix: Option<String>,

@@ -107,6 +107,9 @@ fn run(args: RunArgs) -> Result<()> {
     if args.no_iox2 {
         config.iox2.enabled = false;
     }
+    if args.governor {
+        config.governor.enabled = true;
+    }
     if let Some(p) = &args.iox2_prefix {
         config.iox2.prefix = p.clone();
     }
@@ -132,6 +135,7 @@ fn run(args: RunArgs) -> Result<()> {
         max_steps: args.steps,
         start_paused: args.paused,
         points_rate_hz: config.points.rate_hz,
+        governor: config.governor.clone(),
         ..Default::default()
     };
     let sink = if config.ros2.enabled {
@@ -159,6 +163,7 @@ fn run(args: RunArgs) -> Result<()> {
                 diagnostics_rate_hz: r.diagnostics_rate_hz,
                 markers_rate_hz: r.markers_rate_hz,
                 time_base: fountain::transport::mcap::TimeBase::Wall,
+                warn_below_rtf: config.pacing.warn_below_rtf,
                 ..Default::default()
             };
             let rec = recorder(path, &args.world, &world, &args.record_options, options)?;
@@ -181,23 +186,43 @@ fn run(args: RunArgs) -> Result<()> {
         "running {} ({} particles){}",
         node.world().params().name,
         node.world().len(),
-        if config.pacing.real_time {
-            ", real time"
-        } else {
-            ", as fast as possible"
+        match (config.pacing.real_time, node.status().governor) {
+            (true, Some(g)) => format!(
+                ", real time, governor on ({}..={} iterations)",
+                g.floor, g.ceiling
+            ),
+            (true, None) => ", real time".into(),
+            (false, _) => ", as fast as possible".into(),
         }
     );
+    let started = std::time::Instant::now();
     let errors = node.run(&stop);
+    let wall = started.elapsed().as_secs_f64();
     for e in &errors {
         log::error!("{e}");
     }
     let s = node.status();
     log::info!(
-        "stopped after {} steps (real-time factor {:.2}, {} inputs rejected)",
+        "stopped after {} steps (real-time factor {:.2}, {} inputs rejected); {:.2} simulated s in {:.2} wall s",
         s.steps_taken,
         s.real_time_factor,
-        s.rejected_inputs
+        s.rejected_inputs,
+        node.world().time(),
+        wall,
     );
+    if let Some(g) = &s.governor {
+        log::info!(
+            "governor: {} steps at {:.2} iterations on average ({}..={}), lowered {} times, raised {} times, {} steps behind at the floor; now {} iterations",
+            g.observed.0,
+            g.mean_iterations(),
+            g.floor,
+            g.ceiling,
+            g.lowered,
+            g.raised,
+            g.behind,
+            g.iterations,
+        );
+    }
     if let Some(e) = errors.into_iter().next() {
         return Err(e.into());
     }
@@ -235,6 +260,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         behind_warnings: 0,
         real_time: false,
         failed_sinks: Vec::new(),
+        governor: None,
     };
     let mut frame = fountain::frame::Frame::default();
     let mut write_cost = Duration::ZERO;
@@ -744,40 +770,95 @@ fn progress_bar(len: u64, quiet: bool) -> ProgressBar {
 
 fn render(args: RenderArgs) -> Result<()> {
     use fountain::render::{
-        FrameWriter, RenderOptions, Renderer, Selection, SimulationFrames, open_mcap_frames,
-        render_frames,
-    };
-    if let Some(path) = &args.mcap {
-        open_mcap_frames(path)?;
-    }
-    let (Some(scene), Some(steps)) = (args.scene.clone(), args.steps) else {
-        anyhow::bail!("give --scene FILE --steps N (or --mcap FILE.mcap)");
+        FrameSource, FrameWriter, RecordingFrames, RenderOptions, Renderer, Selection,
+        SimulationFrames, render_frames,
     };
     let selection = match (args.frame, args.every) {
         (Some(k), _) => Selection::Step(k),
         (None, Some(k)) => Selection::Every(k),
         (None, None) => Selection::Last,
     };
-    if let Selection::Step(k) = selection
-        && k >= steps
-    {
-        anyhow::bail!(
-            "--frame {k} is beyond the run: --steps {steps} gives frames 0 to {}",
-            steps - 1
-        );
-    }
     let pool = thread_pool(args.threads)?;
-    let world = load_world(&WorldArgs {
-        scene,
-        seed: args.seed,
-        threads: args.threads,
-    })?;
-    let spacing = world.params().fluid.spacing;
-    let dt = world.params().time.dt as f64;
-    let name = world.params().name.clone();
-    let particles = world.len();
-    let mut source = SimulationFrames::new(world, steps);
-    let mut opts = RenderOptions::new(fountain::render::FrameSource::basin(&source));
+    // What the picture needs besides the frames: spacing (the default radius), dt (the
+    // GIF's delay), a name, the particle count, and the frames the run holds.
+    let (mut source, spacing, dt, name, particles, run_steps): (
+        Box<dyn FrameSource + Send>,
+        f32,
+        f64,
+        String,
+        usize,
+        u64,
+    ) = if let Some(path) = &args.mcap {
+        let rec = RecordingFrames::open(path)?;
+        if rec.unfinished() {
+            eprintln!(
+                "warning: {} was not finished (its recorder stopped hard): drawing the frames up to its last complete chunk",
+                path.display()
+            );
+        }
+        let frames = rec.len_hint().unwrap_or(0);
+        if let Selection::Step(k) = selection {
+            let steps = rec.steps();
+            if !steps.contains(&k) {
+                anyhow::bail!(
+                    "--frame {k} is not in {}: its {} point cloud(s) hold steps {} to {}",
+                    path.display(),
+                    steps.len(),
+                    steps.iter().min().unwrap_or(&0),
+                    steps.iter().max().unwrap_or(&0),
+                );
+            }
+        }
+        let (spacing, dt, name) = match rec.scene() {
+            // A decimated cloud keeps one particle in `decimation`: bigger spheres fill
+            // the same volume.
+            Some(s) => (
+                s.fluid.spacing * (rec.decimation() as f32).cbrt(),
+                s.time.dt as f64,
+                s.name.clone(),
+            ),
+            None if args.radius.is_some() => (0.0, 1.0 / 60.0, path.display().to_string()),
+            None => anyhow::bail!(
+                "{} holds no readable scene, so the particle size is unknown: give --radius M",
+                path.display()
+            ),
+        };
+        (Box::new(rec), spacing, dt, name, 0, frames)
+    } else {
+        let (Some(scene), Some(steps)) = (args.scene.clone(), args.steps) else {
+            anyhow::bail!("give --scene FILE --steps N (or --mcap FILE.mcap)");
+        };
+        if let Selection::Step(k) = selection
+            && k >= steps
+        {
+            anyhow::bail!(
+                "--frame {k} is beyond the run: --steps {steps} gives frames 0 to {}",
+                steps - 1
+            );
+        }
+        let world = load_world(&WorldArgs {
+            scene,
+            seed: args.seed,
+            threads: args.threads,
+        })?;
+        let spacing = world.params().fluid.spacing;
+        let dt = world.params().time.dt as f64;
+        let name = world.params().name.clone();
+        let particles = world.len();
+        let run_steps = match selection {
+            Selection::Step(k) => k + 1,
+            _ => steps,
+        };
+        (
+            Box::new(SimulationFrames::new(world, steps)),
+            spacing,
+            dt,
+            name,
+            particles,
+            run_steps,
+        )
+    };
+    let mut opts = RenderOptions::new(source.basin());
     opts.size = args.size;
     opts.camera = fountain::render::Camera {
         azimuth_deg: args.azimuth,
@@ -797,14 +878,12 @@ fn render(args: RenderArgs) -> Result<()> {
         matches!(selection, Selection::Every(_)),
         delay_cs,
     )?;
-    let run_steps = match selection {
-        Selection::Step(k) => k + 1,
-        _ => steps,
-    };
     let bar = progress_bar(run_steps, args.quiet);
     bar.set_message(name.clone());
+    let mut particles = particles;
     let times = pool.install(|| {
-        render_frames(&mut source, selection, &mut renderer, &mut out, |_| {
+        render_frames(source.as_mut(), selection, &mut renderer, &mut out, |f| {
+            particles = f.particles.len();
             bar.inc(1)
         })
     })?;

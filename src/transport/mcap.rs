@@ -83,6 +83,10 @@ pub struct RecorderOptions {
     pub markers_rate_hz: f64,
     /// Log-time clock (default simulation time).
     pub time_base: TimeBase,
+    /// `/diagnostics` warns below this real-time factor (default
+    /// [`DEFAULT_WARN_BELOW_RTF`](crate::config::node::DEFAULT_WARN_BELOW_RTF); the node
+    /// passes its `pacing.warn_below_rtf`).
+    pub warn_below_rtf: f32,
 }
 
 impl Default for RecorderOptions {
@@ -97,6 +101,7 @@ impl Default for RecorderOptions {
             diagnostics_rate_hz: 1.0,
             markers_rate_hz: 1.0,
             time_base: TimeBase::Simulation,
+            warn_below_rtf: crate::config::node::DEFAULT_WARN_BELOW_RTF,
         }
     }
 }
@@ -418,7 +423,8 @@ impl Recorder {
             t,
             1.0 / self.options.diagnostics_rate_hz,
         ) {
-            let msg = diagnostics_message(frame, status, 0.9, header.clone());
+            let msg =
+                diagnostics_message(frame, status, self.options.warn_below_rtf, header.clone());
             self.write(c.diagnostics, lt, &msg)?;
         }
         if due(
@@ -643,6 +649,28 @@ pub enum ReadError {
         /// The topics it has.
         topics: String,
     },
+    /// No message on the topic a reader needs.
+    #[error("{path} has no {topic} messages (topics: {topics})")]
+    MissingTopic {
+        /// The file.
+        path: PathBuf,
+        /// The topic wanted.
+        topic: String,
+        /// The topics it has.
+        topics: String,
+    },
+    /// A message that cannot be decoded, or does not hold what its topic should.
+    #[error("{path}: the {topic} message of frame {sequence} cannot be read: {message}")]
+    BadMessage {
+        /// The file.
+        path: PathBuf,
+        /// Its topic.
+        topic: String,
+        /// Its frame index (MCAP sequence).
+        sequence: u32,
+        /// What is wrong with it.
+        message: String,
+    },
 }
 
 /// One recorded message.
@@ -804,6 +832,52 @@ impl Recording {
                 topics.into_iter().collect::<Vec<_>>().join(", ")
             },
         })
+    }
+
+    /// The messages of `topic`, in file order; an error naming the recorded topics if
+    /// there are none.
+    pub fn require_topic(
+        &self,
+        topic: &str,
+        path: &Path,
+    ) -> Result<Vec<&RecordedMessage>, ReadError> {
+        let found: Vec<&RecordedMessage> =
+            self.messages.iter().filter(|m| m.topic == topic).collect();
+        if !found.is_empty() {
+            return Ok(found);
+        }
+        let topics = self.topics();
+        Err(ReadError::MissingTopic {
+            path: path.to_path_buf(),
+            topic: topic.into(),
+            topics: if topics.is_empty() {
+                "none".into()
+            } else {
+                topics.into_keys().collect::<Vec<_>>().join(", ")
+            },
+        })
+    }
+
+    /// Decodes every message of `topic` as `M`, with its frame index; an error names the
+    /// first that does not decode.
+    pub fn decode_topic<M: for<'de> Deserialize<'de>>(
+        &self,
+        topic: &str,
+        path: &Path,
+    ) -> Result<Vec<(u32, M)>, ReadError> {
+        self.require_topic(topic, path)?
+            .into_iter()
+            .map(|m| {
+                msgs::decode(&m.data)
+                    .map(|d| (m.sequence, d))
+                    .map_err(|e| ReadError::BadMessage {
+                        path: path.to_path_buf(),
+                        topic: topic.into(),
+                        sequence: m.sequence,
+                        message: e.to_string(),
+                    })
+            })
+            .collect()
     }
 
     /// The recorded topic prefix (default `/fountain`).
