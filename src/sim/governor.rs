@@ -7,10 +7,9 @@
 //! consecutive steps of slack: the band between `slack` and `overrun` of the budget is
 //! the hysteresis that stops it oscillating between two counts.
 //!
-//! The node loop (`fountain run`) is being built separately and does not call it yet;
-//! it is meant to call [`Governor::observe`] after each step and
-//! [`World::set_iterations`](super::World::set_iterations) with the answer, as
-//! `fountain simulate --governor` does today.
+//! The node loop (`fountain run --governor`, or `[governor] enabled` in the node config)
+//! and `fountain simulate --governor` call [`Governor::observe`] after each step and
+//! [`World::set_iterations`](super::World::set_iterations) with the answer.
 
 use std::time::Duration;
 
