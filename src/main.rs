@@ -80,21 +80,26 @@ fn load_world_at(args: &WorldArgs, quality: Option<fountain::sim::Quality>) -> R
     Ok(World::new(scene)?.with_clock(Arc::new(MonotonicClock::default())))
 }
 
-fn run(args: RunArgs) -> Result<()> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-
-    use fountain::config::{NodeConfig, load_node_config};
-    use fountain::node::{Node, NodeOptions, SystemClock};
-    use fountain::transport::ros2::Ros2Sink;
-
+/// What `run` and `replay` (onto ROS 2) start with: the node's log filter, and the node
+/// config from `path` (the defaults without one).
+fn start_node_process(path: Option<&std::path::Path>) -> Result<fountain::config::NodeConfig> {
     env_logger::Builder::from_env(
         env_logger::Env::default().default_filter_or("warn,rustdds=error,fountain=info"),
     )
     .init();
-    let mut config = match &args.node_config {
-        Some(path) => load_node_config(path)?,
-        None => NodeConfig::default(),
-    };
+    Ok(match path {
+        Some(path) => fountain::config::load_node_config(path)?,
+        None => fountain::config::NodeConfig::default(),
+    })
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use fountain::node::{Node, NodeOptions, SystemClock};
+    use fountain::transport::ros2::Ros2Sink;
+
+    let mut config = start_node_process(args.node_config.as_deref())?;
     if args.as_fast_as_possible {
         config.pacing.real_time = false;
     }
@@ -1076,20 +1081,12 @@ fn play(source: NotesSource, sink: &mut dyn NoteSink) -> Result<()> {
 fn replay_ros2(args: &ReplayArgs, rec: &fountain::transport::mcap::Recording) -> Result<()> {
     use std::sync::atomic::{AtomicBool, Ordering};
 
-    use fountain::config::{NodeConfig, load_node_config};
     use fountain::node::SystemClock;
     use fountain::transport::iox2::Iox2Republisher;
     use fountain::transport::replay::{Iox2Target, Kind, Plan, ReplayOptions, Target, play};
     use fountain::transport::ros2::Ros2Republisher;
 
-    env_logger::Builder::from_env(
-        env_logger::Env::default().default_filter_or("warn,rustdds=error,fountain=info"),
-    )
-    .init();
-    let mut config = match &args.node_config {
-        Some(path) => load_node_config(path)?,
-        None => NodeConfig::default(),
-    };
+    let mut config = start_node_process(args.node_config.as_deref())?;
     if args.no_iox2 {
         config.iox2.enabled = false;
     }
