@@ -144,6 +144,11 @@ const REST: RGBColor = RGBColor(60, 60, 60);
 const MAX: RGBColor = RGBColor(214, 39, 40);
 const ITERATIONS: RGBColor = RGBColor(44, 160, 44);
 
+/// A legend entry's sample: a 20-pixel line in the series' colour.
+fn legend_line(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+}
+
 /// Draws the three panels (density, density error, solver iterations) against the step.
 pub fn plot_to_image(
     series: &DiagnosticsSeries,
@@ -228,9 +233,7 @@ pub fn plot_to_image(
             ))
             .map_err(draw_err)?
             .label("mean density")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], MEAN.stroke_width(2))
-            });
+            .legend(legend_line(MEAN));
         chart
             .draw_series(DashedLineSeries::new(
                 [(x_range.start, rest), (x_range.end, rest)],
@@ -240,9 +243,7 @@ pub fn plot_to_image(
             ))
             .map_err(draw_err)?
             .label(format!("rest density ({rest} kg/m³)"))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], REST.stroke_width(2))
-            });
+            .legend(legend_line(REST));
         chart
             .configure_series_labels()
             .label_font(font(14.0))
@@ -288,9 +289,7 @@ pub fn plot_to_image(
             ))
             .map_err(draw_err)?
             .label("mean error (left)")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], MEAN.stroke_width(2))
-            });
+            .legend(legend_line(MEAN));
         chart
             .draw_secondary_series(LineSeries::new(
                 rows.iter().map(|r| (r.step as f64, r.max_error as f64)),
@@ -298,7 +297,7 @@ pub fn plot_to_image(
             ))
             .map_err(draw_err)?
             .label("max error (right)")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], MAX.stroke_width(2)));
+            .legend(legend_line(MAX));
         chart
             .configure_series_labels()
             .label_font(font(14.0))
@@ -337,9 +336,7 @@ pub fn plot_to_image(
             ))
             .map_err(draw_err)?
             .label("iterations")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], ITERATIONS.stroke_width(2))
-            });
+            .legend(legend_line(ITERATIONS));
         chart
             .configure_series_labels()
             .label_font(font(14.0))
