@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite, from a fresh machine: installs what the tests need, then runs
-# every test (unit, integration, doc).
+# every test (unit, integration, doc, the vendored RustDDS's network tests, the peers).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,6 +28,8 @@ echo "== tests"
 cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
+echo "== the vendored RustDDS's network tests (the loopback pin, vendor/README.md)"
+(cd vendor/rustdds && CARGO_TARGET_DIR=../../target/vendor-rustdds cargo test --locked --lib network::)
 
 echo "== peer tests (rclpy, iceoryx2, mcap readers)"
 if ! command -v tcpdump >/dev/null 2>&1; then
