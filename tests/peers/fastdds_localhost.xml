@@ -1,8 +1,9 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS (rclpy) peers of the tests: UDP on 127.0.0.1 only, no shared memory.
-     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST alone keeps discovery local but still
-     advertises the machine's other addresses as unicast locators, and RustDDS then sends
-     to them (192.0.2.x on lo); this profile advertises 127.0.0.1 only. -->
+<!-- Fast DDS (rclpy) peers of the tests: UDP on 127.0.0.1 only, no shared memory, and a
+     receive buffer that holds a whole large cloud. ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+     alone keeps discovery local but advertises the machine's LAN address; the node reaches
+     such a peer on 127.0.0.1 all the same (tests/peers/plain_peer.py, run without this
+     profile). This profile keeps the test peers' own sockets on 127.0.0.1 too. -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
     <transport_descriptors>

@@ -1,11 +1,16 @@
 """`fountain run` against real rclpy (Fast DDS): outputs, services, commands, bad inputs,
-SIGINT, and no DDS packet off loopback."""
+SIGINT, and DDS on 127.0.0.1 only."""
 
+import json
 import math
+import os
 import shutil
 import signal
+import socket
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -183,17 +188,54 @@ def test_parameters_are_validated(start_node, ros):
     assert density[-1].pump_speed == pytest.approx(3.5)
 
 
-def test_no_dds_traffic_leaves_loopback(start_node, ros, domain, tmp_path):
-    # Every interface (-i any): our domain's RTPS ports, or any UDP datagram that starts
-    # with the RTPS magic. Datagrams on lo are fine; anything on another interface left
-    # loopback. (Known: a few datagrams go to this host's own eth0 address, routed over
-    # lo; they never leave the machine. See the README.)
+PLAIN_PEER = Path(__file__).with_name("plain_peer.py")
+
+
+def udp_sockets(pid):
+    """(address, port) of every UDP socket process `pid` holds, read from /proc."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            link = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[len("socket:[") : -1])
+    found = []
+    for table in ("udp", "udp6"):
+        with open(f"/proc/{pid}/net/{table}") as f:
+            next(f)
+            for line in f:
+                cols = line.split()
+                if cols[9] not in inodes:
+                    continue
+                addr, port = cols[1].split(":")
+                if table == "udp":
+                    # The kernel prints the address as a native-endian 32-bit integer.
+                    addr = socket.inet_ntoa(int(addr, 16).to_bytes(4, sys.byteorder))
+                else:
+                    addr = "udp6:" + addr
+                found.append((addr, int(port, 16)))
+    return found
+
+
+def endpoint(field):
+    """'127.0.0.1.7410' or '127.0.0.1.7410:' (tcpdump -n) -> ('127.0.0.1', 7410)."""
+    addr, port = field.rstrip(":").rsplit(".", 1)
+    return addr, int(port)
+
+
+def test_dds_stays_on_127_0_0_1(start_node, domain, tmp_path):
+    # The node against an rclpy peer as users run it: LOCALHOST, no Fast DDS profile, so
+    # the peer advertises this host's LAN address and not 127.0.0.1. The node's sockets are
+    # bound to 127.0.0.1 (its multicast listeners to the group address), so nothing from
+    # another interface reaches it; every datagram of the domain goes 127.0.0.1 to
+    # 127.0.0.1 over lo, both ways (the node reaches the peer's LAN locators on 127.0.0.1);
+    # and the peer's pump command still arrives.
     assert shutil.which("tcpdump"), "tests/run.sh installs tcpdump"
     lo, hi = rtps_port_range(domain)
-    flt = (
-        f"udp and (portrange {lo}-{hi} or udp[8:4] = 0x52545053)"
-    )
-    pcap = tmp_path / "off_loopback.pcap"
+    flt = f"udp and (portrange {lo}-{hi} or udp[8:4] = 0x52545053)"
+    pcap = tmp_path / "dds.pcap"
     dump = subprocess.Popen(
         ["tcpdump", "-i", "any", "-n", "-U", "-w", str(pcap), flt],
         stdout=subprocess.DEVNULL,
@@ -203,11 +245,21 @@ def test_no_dds_traffic_leaves_loopback(start_node, ros, domain, tmp_path):
         time.sleep(1.0)
         assert dump.poll() is None, dump.stderr.read().decode()
         node = start_node()
-        density = ros.collect(DensityDiagnostics, "/fountain/density")
-        pump = ros.node.create_publisher(PumpCommand, "/fountain/pump", 10)
-        ros.spin_until(lambda: len(density) > 30, what="traffic")
-        pump.publish(PumpCommand(mode=1, speed=1.0, jitter=0.0))
-        ros.spin_for(1.0)
+        end = time.monotonic() + 20
+        while "ROS 2 node /fountain on domain" not in node.output():
+            assert time.monotonic() < end and node.proc.poll() is None, node.output()
+            time.sleep(0.1)
+        sockets = udp_sockets(node.proc.pid)
+        env = {k: v for k, v in os.environ.items() if k != "FASTDDS_DEFAULT_PROFILES_FILE"}
+        peer = subprocess.run(
+            [sys.executable, str(PLAIN_PEER), "--speed", "2.5", "--seconds", "30"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert peer.returncode == 0, peer.stderr
+        seen = json.loads(peer.stdout.strip().splitlines()[-1])
         assert node.stop() == 0
     finally:
         dump.send_signal(signal.SIGINT)
@@ -216,12 +268,23 @@ def test_no_dds_traffic_leaves_loopback(start_node, ros, domain, tmp_path):
         except subprocess.TimeoutExpired:
             dump.kill()
             dump.wait(timeout=10)
+    assert len(sockets) >= 3, sockets
+    assert {a for a, _ in sockets} <= {"127.0.0.1", "239.255.0.1"}, sockets
+    assert seen["density"] >= 20 and seen["pump_seen"], seen
     lines = subprocess.run(
         ["tcpdump", "-r", str(pcap), "-n"], capture_output=True, text=True
     ).stdout.splitlines()
-    assert len(lines) > 30, "the capture saw the test's own loopback traffic"
-    off = [line for line in lines if line.split()[1] != "lo"]
-    assert off == [], "RTPS packets off loopback:\n" + "\n".join(off[:20])
+    assert len(lines) > 30, "the capture saw the test's traffic"
+    node_ports = {p for _, p in sockets}
+    ours = 0
+    for line in lines:
+        f = line.split()
+        assert f[1] == "lo", "an RTPS datagram off loopback:\n" + line
+        src, dst = endpoint(f[4]), endpoint(f[6])
+        if src[1] in node_ports or dst[1] in node_ports:
+            ours += 1
+            assert src[0] == dst[0] == "127.0.0.1", "the node used another address:\n" + line
+    assert ours > 30, f"{ours} datagrams to or from the node"
 
 
 def test_wire_bytes_are_what_rclpy_would_write(start_node, ros):
