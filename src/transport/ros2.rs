@@ -109,16 +109,22 @@ pub fn context(config: &NodeConfig) -> Result<(Context, u16, DiscoveryRange), Ro
 }
 
 /// Runs `node`'s spinner (parameter services, graph upkeep, publication matching) on its
-/// own thread, off the caller's loop.
-pub fn spawn_spinner(node: &mut RosNode) -> Result<(), Ros2Error> {
+/// own thread, off the caller's loop; `name` names the thread. The thread keeps a clone of
+/// `context` until the spinner is gone: ros2-client's `Spinner` drops its `Context` before
+/// its parameter servers, so when the spinner thread held the last one (the node stopping),
+/// the participant went first and every server's reader and writer logged "Cannot remove
+/// Reader/Writer" at shutdown.
+pub fn spawn_spinner(node: &mut RosNode, context: &Context, name: &str) -> Result<(), Ros2Error> {
     match node.spinner() {
         Ok(spinner) => {
+            let context = context.clone();
             std::thread::Builder::new()
-                .name("ros2-spinner".into())
+                .name(name.into())
                 .spawn(move || {
                     if let Err(e) = futures::executor::block_on(spinner.spin()) {
                         log::warn!("ROS 2 spinner stopped: {e:?}");
                     }
+                    drop(context);
                 })
                 .map_err(|e| Ros2Error::Create {
                     what: "the spinner thread".into(),
@@ -332,7 +338,7 @@ impl Ros2Republisher {
                 what: "the node".into(),
                 message: format!("{e:?}"),
             })?;
-        spawn_spinner(&mut node)?;
+        spawn_spinner(&mut node, &context, "ros2-spinner")?;
         let outputs = Ros2Outputs::create(&mut node, topics, config.ros2.depth)?;
         log::info!(
             "ROS 2 node {} on domain {domain}, {}",
@@ -454,7 +460,7 @@ impl Ros2Sink {
         // pump to manual and silence the music), so they are dropped.
         while params.try_recv().is_ok() {}
         // Parameter services and graph upkeep run on their own thread, off the sim loop.
-        spawn_spinner(&mut node)?;
+        spawn_spinner(&mut node, &context, "ros2-spinner")?;
 
         let ns = r.namespace.trim_end_matches('/');
         let topic_prefix = format!("{ns}/{}", r.name);

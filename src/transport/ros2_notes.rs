@@ -65,17 +65,7 @@ impl Ros2NoteSink {
                 message: format!("{e:?}"),
             })?;
         // The spinner keeps the graph current, which the subscriber count below reads.
-        if let Ok(spinner) = node.spinner() {
-            std::thread::Builder::new()
-                .name("ros2-notes-spinner".into())
-                .spawn(move || {
-                    let _ = futures::executor::block_on(spinner.spin());
-                })
-                .map_err(|e| Ros2Error::Create {
-                    what: "the spinner thread".into(),
-                    message: e.to_string(),
-                })?;
-        }
+        ros2::spawn_spinner(&mut node, &context, "ros2-notes-spinner")?;
         let ns = r.namespace.trim_end_matches('/');
         let topic = format!("{ns}/{}/note", r.name);
         let qos = QosProfile::publisher_default()
