@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
+use fountain::transport::mcap::ChunkCompression;
 
 /// Fountain: a Position Based Fluids musical fountain.
 #[derive(Debug, Parser)]
@@ -116,9 +117,24 @@ pub struct RecordArgs {
     /// Uncompressed bytes per MCAP chunk (a crash loses at most one chunk).
     #[arg(long, default_value_t = fountain::transport::mcap::DEFAULT_CHUNK_SIZE)]
     pub chunk_size: u64,
-    /// Write uncompressed chunks instead of zstd.
-    #[arg(long)]
+    /// Chunk compression: zstd (smallest), lz4 (faster), none (fastest). zstd takes
+    /// ~45 ms to write a 96k-particle frame, longer than a 60 Hz frame lasts (README).
+    #[arg(long, value_enum, default_value_t = ChunkCompression::Zstd)]
+    pub compression: ChunkCompression,
+    /// The same as `--compression none`.
+    #[arg(long, conflicts_with = "compression")]
     pub no_compression: bool,
+}
+
+impl RecordArgs {
+    /// The codec these flags ask for.
+    pub fn chunk_compression(&self) -> ChunkCompression {
+        if self.no_compression {
+            ChunkCompression::None
+        } else {
+            self.compression
+        }
+    }
 }
 
 #[derive(Debug, Args)]

@@ -47,7 +47,7 @@ fn recorder(
     let scene_text = std::fs::read_to_string(&world_args.scene)
         .with_context(|| format!("cannot read {}", world_args.scene.display()))?;
     options.chunk_size = record.chunk_size.max(1);
-    options.compress = !record.no_compression;
+    options.compression = record.chunk_compression();
     let info = RecordingInfo {
         scene_text,
         scene_path: world_args.scene.display().to_string(),
@@ -424,6 +424,12 @@ fn info(args: InfoArgs) -> Result<()> {
     println!("version:   fountain {}", md("fountain_version"));
     println!("time base: {}", md("time_base"));
     println!("messages:  {}", rec.messages.len());
+    let codecs: Vec<&str> = rec
+        .chunk_compression
+        .iter()
+        .map(|c| if c.is_empty() { "none" } else { c })
+        .collect();
+    println!("chunks:    {} compression", codecs.join(", "));
     if let Some(sm) = rec.summary {
         println!(
             "summary:   {} messages, {} chunks, {} channels",

@@ -4,7 +4,7 @@
 //!
 //! Every process a test starts is killed by pid when the test ends, pass or fail.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -13,7 +13,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use fountain::node::{MockClock, Node, NodeOptions, Sink, SinkError, Status};
-use fountain::transport::mcap::{Recorder, RecorderOptions, Recording, RecordingInfo, resimulate};
+use fountain::transport::mcap::{
+    ChunkCompression, Recorder, RecorderOptions, Recording, RecordingInfo, resimulate,
+};
 
 const SCENE: &str = "config/small.toml";
 /// Each test that may open a DDS participant gets its own domain.
@@ -150,6 +152,77 @@ fn simulate_recording_has_every_topic_and_resimulates_bit_for_bit() {
         info.contains(&format!("summary:   {n} messages")),
         "the summary counts what a scan finds: {info}"
     );
+}
+
+#[test]
+fn each_codec_records_the_same_messages_and_says_which_it_used() {
+    let files = [
+        ("zstd", record("codec-zstd.mcap", "4", &[])),
+        (
+            "lz4",
+            record("codec-lz4.mcap", "4", &["--compression", "lz4"]),
+        ),
+        (
+            "",
+            record("codec-none.mcap", "4", &["--compression", "none"]),
+        ),
+        ("", record("codec-no.mcap", "4", &["--no-compression"])),
+    ];
+    let recs: Vec<Recording> = files
+        .iter()
+        .map(|(_, f)| Recording::open(f).unwrap())
+        .collect();
+    // Every message at the same time on the same topic; the clouds byte for byte (the
+    // density and diagnostics carry each run's wall-clock step time).
+    let messages = |r: &Recording| -> Vec<(String, u64, Option<Vec<u8>>)> {
+        r.messages
+            .iter()
+            .map(|m| {
+                let cloud = (m.topic == "/fountain/points").then(|| m.data.clone());
+                (m.topic.clone(), m.log_time, cloud)
+            })
+            .collect()
+    };
+    for ((codec, f), rec) in files.iter().zip(&recs) {
+        assert_eq!(
+            rec.chunk_compression,
+            BTreeSet::from([codec.to_string()]),
+            "{}",
+            f.display()
+        );
+        assert!(messages(rec) == messages(&recs[0]), "{}", f.display());
+    }
+    let [zstd, lz4, none, _] = [0, 1, 2, 3].map(|i| recs[i].file_len);
+    assert!(
+        zstd < lz4 && lz4 < none,
+        "zstd {zstd}, lz4 {lz4}, none {none} bytes"
+    );
+    let info = ok(&fountain(&["info", files[1].1.to_str().unwrap()]));
+    assert!(info.contains("chunks:    lz4 compression"), "{info}");
+    let info = ok(&fountain(&["info", files[2].1.to_str().unwrap()]));
+    assert!(info.contains("chunks:    none compression"), "{info}");
+
+    // A codec that does not exist, or two flags that disagree: usage errors, no file.
+    let out = tmp("codec-bad.mcap");
+    let o = out.to_str().unwrap();
+    let sim = [
+        "simulate", "--scene", SCENE, "--steps", "1", "--quiet", "-o", o,
+    ];
+    let bad = fountain(&[&sim[..], &["--compression", "gzip"]].concat());
+    assert_eq!(bad.status.code(), Some(2), "{}", text(&bad));
+    assert!(
+        text(&bad).contains("possible values: zstd, lz4, none"),
+        "{}",
+        text(&bad)
+    );
+    let both = fountain(&[&sim[..], &["--compression", "lz4", "--no-compression"]].concat());
+    assert_eq!(both.status.code(), Some(2), "{}", text(&both));
+    assert!(
+        text(&both).contains("cannot be used with"),
+        "{}",
+        text(&both)
+    );
+    assert!(!out.exists());
 }
 
 #[test]
@@ -661,7 +734,7 @@ fn a_write_failure_mid_run_stops_the_recording_with_an_error_while_the_simulatio
     };
     let options = RecorderOptions {
         chunk_size: 30_000,
-        compress: false,
+        compression: ChunkCompression::None,
         ..Default::default()
     };
     let rec = Recorder::create_on(disk.clone(), "full-disk.mcap", &info, options).unwrap();

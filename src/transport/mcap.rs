@@ -13,7 +13,7 @@
 //! chunk being written; [`Recording::open`] reads such a file by scanning and stops at the
 //! torn record.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -62,13 +62,37 @@ pub enum TimeBase {
     Wall,
 }
 
+/// How a recording's chunks are compressed. Point clouds of `f32`s compress little
+/// (zstd: ~1.3×), so on a large cloud the codec is mostly a question of time per frame;
+/// `cargo run --release --example record_bench` measures the three on the 96k cube.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ChunkCompression {
+    /// zstd (level 3), the usual MCAP codec: the smallest files.
+    #[default]
+    Zstd,
+    /// lz4: faster than zstd, larger files.
+    Lz4,
+    /// Uncompressed: the fastest, the largest.
+    None,
+}
+
+impl ChunkCompression {
+    fn codec(self) -> Option<mcap::Compression> {
+        match self {
+            Self::Zstd => Some(mcap::Compression::Zstd),
+            Self::Lz4 => Some(mcap::Compression::Lz4),
+            Self::None => None,
+        }
+    }
+}
+
 /// What a recording writes, and how.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RecorderOptions {
     /// Uncompressed bytes per chunk (default [`DEFAULT_CHUNK_SIZE`]).
     pub chunk_size: u64,
-    /// zstd-compress chunks (default `true`).
-    pub compress: bool,
+    /// Chunk codec (default zstd).
+    pub compression: ChunkCompression,
     /// Topic prefix of the node's own topics (default `/fountain`).
     pub topic_prefix: String,
     /// Prefix of `/diagnostics` and `/clock` (default empty: the root namespace).
@@ -93,7 +117,7 @@ impl Default for RecorderOptions {
     fn default() -> Self {
         Self {
             chunk_size: DEFAULT_CHUNK_SIZE,
-            compress: true,
+            compression: ChunkCompression::Zstd,
             topic_prefix: "/fountain".into(),
             root_prefix: String::new(),
             frame_id: "map".into(),
@@ -232,7 +256,7 @@ impl Recorder {
         let mut w = mcap::WriteOptions::new()
             .profile("ros2")
             .library(format!("fountain {}", env!("CARGO_PKG_VERSION")))
-            .compression(options.compress.then_some(mcap::Compression::Zstd))
+            .compression(options.compression.codec())
             .chunk_size(Some(options.chunk_size))
             .create(Box::new(target) as Box<dyn RecordTarget>)
             .map_err(werr)?;
@@ -701,6 +725,8 @@ pub struct Recording {
     pub file_len: u64,
     /// What the summary section says, for a finished file.
     pub summary: Option<SummaryCounts>,
+    /// The codecs of the chunks read, as MCAP names them (`zstd`, `lz4`, `""` for none).
+    pub chunk_compression: BTreeSet<String>,
 }
 
 /// The statistics of a finished file's summary section.
@@ -760,6 +786,9 @@ impl Recording {
                     }
                 }
                 Ok(Record::Metadata(m)) if m.name == METADATA_NAME => out.metadata = m.metadata,
+                Ok(Record::Chunk { header, .. }) => {
+                    out.chunk_compression.insert(header.compression);
+                }
                 Ok(_) => {}
                 Err(e) if saw_header => {
                     log::debug!("{}: scan stopped at a damaged record: {e}", path.display());

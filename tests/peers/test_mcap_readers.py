@@ -1,6 +1,7 @@
-"""A `fountain simulate -o` recording read by the Python `mcap` reader with
-mcap-ros2-support and by rosbags' AnyReader: both decode /fountain/points (fields, width,
-positions equal to `fountain simulate --positions` for that step) and /fountain/density."""
+"""A `fountain simulate -o` recording, with each chunk codec (`--compression zstd|lz4|none`),
+read by the Python `mcap` reader with mcap-ros2-support and by rosbags' AnyReader: both
+decode /fountain/points (fields, width, positions equal to `fountain simulate --positions`
+for that step) and /fountain/density, and the chunks say the codec asked for."""
 
 import os
 import struct
@@ -8,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
@@ -26,10 +28,11 @@ def positions(cloud_bytes, n):
     return [struct.unpack_from("<3f", cloud_bytes, 32 * i) for i in range(n)]
 
 
-def test_both_readers_decode_points_and_density(tmp_path: Path):
+@pytest.mark.parametrize("codec", ["zstd", "lz4", "none"])
+def test_both_readers_decode_points_and_density(tmp_path: Path, codec):
     rec, pos = tmp_path / "r.mcap", tmp_path / "p.bin"
     run("simulate", "--scene", "config/small.toml", "--steps", str(STEPS), "--quiet",
-        "-o", str(rec), "--positions", str(pos))
+        "-o", str(rec), "--positions", str(pos), "--compression", codec)
     raw = pos.read_bytes()
     n = len(raw) // 12
     want = [struct.unpack_from("<3f", raw, 12 * i) for i in range(n)]
@@ -38,6 +41,8 @@ def test_both_readers_decode_points_and_density(tmp_path: Path):
     with open(rec, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
+        chunks = reader.get_summary().chunk_indexes
+        assert chunks and {c.compression for c in chunks} == {"" if codec == "none" else codec}
         clouds, densities = [], []
         for schema, channel, message, msg in reader.iter_decoded_messages():
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
