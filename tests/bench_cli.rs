@@ -34,8 +34,11 @@ fn fountain(args: &[&str], limit: Duration) -> (bool, String, String) {
     )
 }
 
+/// A fresh directory for `name` (emptied first: process ids repeat, and an earlier
+/// process's files must not count as this run's).
 fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("fountain-bench-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }

@@ -52,8 +52,15 @@ fn fountain(args: &[&str]) -> Output {
     out
 }
 
+/// `name` in this process's scratch directory. The directory is emptied on first use:
+/// process ids repeat, and a file left by an earlier process with this id (a recording a
+/// test waits to see grow, a file a test expects to be absent) would fool a test.
 fn tmp(name: &str) -> PathBuf {
+    static FRESH: std::sync::Once = std::sync::Once::new();
     let dir = std::env::temp_dir().join(format!("fountain-mcap-{}", std::process::id()));
+    FRESH.call_once(|| {
+        let _ = std::fs::remove_dir_all(&dir);
+    });
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
