@@ -47,12 +47,32 @@ pub enum Ros2Error {
     },
 }
 
-fn create_err(what: impl Into<String>) -> impl FnOnce(ros2_client::CreateError) -> Ros2Error {
+pub(crate) fn create_err(
+    what: impl Into<String>,
+) -> impl FnOnce(ros2_client::CreateError) -> Ros2Error {
     let what = what.into();
     move |e| Ros2Error::Create {
         what,
         message: format!("{e:?}"),
     }
+}
+
+/// A node `<namespace>/<name>` on `context`.
+pub(crate) fn new_node(
+    context: &Context,
+    namespace: &str,
+    name: &str,
+    options: RosNodeOptions,
+) -> Result<RosNode, Ros2Error> {
+    let create = |what: &str, message: String| Ros2Error::Create {
+        what: what.into(),
+        message,
+    };
+    let name =
+        NodeName::new(namespace, name).map_err(|e| create("the node name", format!("{e:?}")))?;
+    context
+        .new_node(name, options)
+        .map_err(|e| create("the node", format!("{e:?}")))
 }
 
 /// The domain: the config's, else `ROS_DOMAIN_ID`, else 0.
@@ -327,17 +347,8 @@ impl Ros2Republisher {
         topics: &OutputTopics,
     ) -> Result<Self, Ros2Error> {
         let (context, domain, range) = context(config)?;
-        let node_name =
-            NodeName::new(&config.ros2.namespace, name).map_err(|e| Ros2Error::Create {
-                what: "the node name".into(),
-                message: format!("{e:?}"),
-            })?;
-        let mut node = context
-            .new_node(node_name, RosNodeOptions::new().enable_rosout(true))
-            .map_err(|e| Ros2Error::Create {
-                what: "the node".into(),
-                message: format!("{e:?}"),
-            })?;
+        let options = RosNodeOptions::new().enable_rosout(true);
+        let mut node = new_node(&context, &config.ros2.namespace, name, options)?;
         spawn_spinner(&mut node, &context, "ros2-spinner")?;
         let outputs = Ros2Outputs::create(&mut node, topics, config.ros2.depth)?;
         log::info!(
@@ -445,16 +456,7 @@ impl Ros2Sink {
                 let _ = tx.lock().map(|t| t.send(input));
                 Ok(())
             }));
-        let name = NodeName::new(&r.namespace, &r.name).map_err(|e| Ros2Error::Create {
-            what: "the node name".into(),
-            message: format!("{e:?}"),
-        })?;
-        let mut node = context
-            .new_node(name, options)
-            .map_err(|e| Ros2Error::Create {
-                what: "the node".into(),
-                message: format!("{e:?}"),
-            })?;
+        let mut node = new_node(&context, &r.namespace, &r.name, options)?;
         // Declaring the parameters runs their set action with the initial values; those
         // are the scene's own settings, not commands (a `pump_speed` one would switch the
         // pump to manual and silence the music), so they are dropped.

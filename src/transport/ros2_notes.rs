@@ -11,8 +11,7 @@
 use std::time::{Duration, Instant, SystemTime};
 
 use ros2_client::{
-    MessageTypeName, Name, Node as RosNode, NodeName, NodeOptions as RosNodeOptions, Publisher,
-    QosProfile,
+    MessageTypeName, Name, Node as RosNode, NodeOptions as RosNodeOptions, Publisher, QosProfile,
     qos::{Durability, History, Reliability, WhenFull},
 };
 
@@ -38,13 +37,6 @@ pub struct Ros2NoteSink {
     _context: ros2_client::Context,
 }
 
-fn create_err(what: String) -> impl FnOnce(ros2_client::CreateError) -> Ros2Error {
-    move |e| Ros2Error::Create {
-        what,
-        message: format!("{e:?}"),
-    }
-}
-
 impl Ros2NoteSink {
     /// Starts a participant and a `fountain_notes` node next to the one named in
     /// `config`, and a note publisher on its note topic; waits up to `match_wait` for a
@@ -52,18 +44,9 @@ impl Ros2NoteSink {
     pub fn create(config: &NodeConfig, match_wait: Duration) -> Result<Self, Ros2Error> {
         let (context, domain, _) = ros2::context(config)?;
         let r = &config.ros2;
-        let name = NodeName::new(&r.namespace, &format!("{}_notes", r.name)).map_err(|e| {
-            Ros2Error::Create {
-                what: "the node name".into(),
-                message: format!("{e:?}"),
-            }
-        })?;
-        let mut node = context
-            .new_node(name, RosNodeOptions::new().enable_rosout(false))
-            .map_err(|e| Ros2Error::Create {
-                what: "the node".into(),
-                message: format!("{e:?}"),
-            })?;
+        let name = format!("{}_notes", r.name);
+        let options = RosNodeOptions::new().enable_rosout(false);
+        let mut node = ros2::new_node(&context, &r.namespace, &name, options)?;
         // The spinner keeps the graph current, which the subscriber count below reads.
         ros2::spawn_spinner(&mut node, &context, "ros2-notes-spinner")?;
         let ns = r.namespace.trim_end_matches('/');
@@ -84,10 +67,10 @@ impl Ros2NoteSink {
                 MessageTypeName::new(NoteMsg::PACKAGE, NoteMsg::NAME),
                 &qos,
             )
-            .map_err(create_err(format!("topic {topic}")))?;
+            .map_err(ros2::create_err(format!("topic {topic}")))?;
         let publisher = node
             .create_publisher::<NoteMsg>(&t, None)
-            .map_err(create_err(format!("publisher {topic}")))?;
+            .map_err(ros2::create_err(format!("publisher {topic}")))?;
         let start = Instant::now();
         while publisher.get_subscription_count(&node) == 0 && start.elapsed() < match_wait {
             std::thread::sleep(Duration::from_millis(20));
