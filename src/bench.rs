@@ -1,7 +1,12 @@
 //! Timing helpers shared by `fountain bench` commands.
 
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::config::node::PacingConfig;
+use crate::frame::Frame;
+use crate::node::{Inbox, Input, Node, NodeOptions, Sink, SinkError, Status, SystemClock};
 use crate::sim::{StageTimes, World};
 
 /// What a timed run measured.
@@ -43,4 +48,207 @@ pub fn time_steps(world: &mut World, warmup: u64, steps: u64) -> StepTiming {
     t.wall = start.elapsed();
     t.mean_neighbours = pairs as f64 / (steps.max(1) as f64 * world.len().max(1) as f64);
     t
+}
+
+/// What `fountain bench realtime` measured for one scene: the node's own loop, as fast
+/// as possible, with its sinks (ROS 2, iceoryx2) publishing.
+#[derive(Clone, Debug, Default)]
+pub struct RealtimeRun {
+    /// The scene's name.
+    pub scene: String,
+    /// Particles in the scene.
+    pub particles: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Wall time of the loop (stepping, publishing, polling inputs).
+    pub wall: Duration,
+    /// The solver's stage times, summed over the steps.
+    pub stages: StageTimes,
+    /// Wall time each sink took (publishing and polling), by name, summed.
+    pub sinks: Vec<(&'static str, Duration)>,
+    /// Resident memory of the process before the scene was built, once the world was
+    /// built (before its first step) and after the run, bytes.
+    pub rss: [u64; 3],
+}
+
+impl RealtimeRun {
+    /// Simulated seconds per wall second over the whole run.
+    pub fn real_time_factor(&self) -> f64 {
+        self.sim_seconds / self.wall.as_secs_f64().max(1e-12)
+    }
+
+    /// Frames (steps) per wall second.
+    pub fn frames_per_second(&self) -> f64 {
+        self.steps as f64 / self.wall.as_secs_f64().max(1e-12)
+    }
+
+    /// The Markdown header of [`RealtimeRun::row`].
+    pub const HEADER: &'static str = "| scene | particles | steps | real-time factor | frames/s | share of the loop: solver stages (solve / neighbours / vorticity+XSPH / other) | share of the loop: sinks (ms per frame) | memory per particle: the world built / after the run (the sinks', the solver's buffers) |\n|---|---|---|---|---|---|---|---|";
+
+    /// One Markdown row.
+    pub fn row(&self) -> String {
+        let wall = self.wall.as_secs_f64().max(1e-12);
+        let share = |d: Duration| 100.0 * d.as_secs_f64() / wall;
+        let s = &self.stages;
+        let other = s
+            .total()
+            .saturating_sub(s.solve + s.neighbours + s.vorticity + s.viscosity);
+        let sinks = if self.sinks.is_empty() {
+            "none".to_string()
+        } else {
+            self.sinks
+                .iter()
+                .map(|(name, d)| {
+                    format!(
+                        "{name} {:.1} % ({:.2} ms)",
+                        share(*d),
+                        d.as_secs_f64() * 1e3 / self.steps.max(1) as f64
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let per = |b: u64| b.saturating_sub(self.rss[0]) as f64 / self.particles.max(1) as f64;
+        format!(
+            "| {} | {} | {} | {:.2} | {:.1} | {:.0} % ({:.0} / {:.0} / {:.0} / {:.0}) | {} | {:.0} B / {:.0} B |",
+            self.scene,
+            self.particles,
+            self.steps,
+            self.real_time_factor(),
+            self.frames_per_second(),
+            share(s.total()),
+            share(s.solve),
+            share(s.neighbours),
+            share(s.vorticity + s.viscosity),
+            share(other),
+            sinks,
+            per(self.rss[1]),
+            per(self.rss[2]),
+        )
+    }
+}
+
+/// Resident memory of this process, bytes (Linux `/proc/self/status`; 0 elsewhere).
+pub fn resident_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+/// A sink that times another one (its `publish` and `poll`), for the bench.
+pub struct TimedSink {
+    inner: Box<dyn Sink>,
+    spent: Arc<Mutex<Duration>>,
+}
+
+impl TimedSink {
+    /// Wraps `inner`; its time adds up in the returned handle.
+    pub fn new(inner: Box<dyn Sink>) -> (Self, Arc<Mutex<Duration>>) {
+        let spent = Arc::new(Mutex::new(Duration::ZERO));
+        (
+            Self {
+                inner,
+                spent: spent.clone(),
+            },
+            spent,
+        )
+    }
+
+    fn timed<T>(&mut self, f: impl FnOnce(&mut dyn Sink) -> T) -> T {
+        let start = Instant::now();
+        let r = f(self.inner.as_mut());
+        *self.spent.lock().expect("bench timer") += start.elapsed();
+        r
+    }
+}
+
+impl Sink for TimedSink {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+        self.timed(|s| s.publish(frame, status, world))
+    }
+    fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
+        self.timed(|s| s.poll(inbox, status))
+    }
+    fn applied(&mut self, input: &Input) {
+        self.inner.applied(input)
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.inner.finish()
+    }
+    fn failure(&self) -> Option<String> {
+        self.inner.failure()
+    }
+}
+
+/// Sums the stage times of every frame the node publishes.
+struct StageSum(Arc<Mutex<StageTimes>>);
+
+impl Sink for StageSum {
+    fn name(&self) -> &'static str {
+        "stages"
+    }
+    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+        *self.0.lock().expect("bench stages") += &frame.diagnostics.stages;
+        Ok(())
+    }
+}
+
+/// Runs `world` in the node's own loop ([`Node`]) as fast as possible for `seconds` of
+/// simulated time, publishing to `sinks`, and measures it. `rss` is the resident memory
+/// before the world was built and once it was.
+pub fn realtime(
+    world: World,
+    sinks: Vec<Box<dyn Sink>>,
+    seconds: f64,
+    rss: [u64; 2],
+) -> Result<RealtimeRun, Vec<SinkError>> {
+    let steps = (seconds / world.params().time.dt as f64).ceil().max(1.0) as u64;
+    let mut run = RealtimeRun {
+        scene: world.params().name.clone(),
+        particles: world.len(),
+        ..Default::default()
+    };
+    let options = NodeOptions {
+        pacing: PacingConfig {
+            real_time: false,
+            ..Default::default()
+        },
+        max_steps: Some(steps),
+        ..Default::default()
+    };
+    let mut node = Node::new(world, SystemClock::default(), options);
+    let mut timers = Vec::new();
+    for sink in sinks {
+        let name = sink.name();
+        let (timed, spent) = TimedSink::new(sink);
+        node.add_sink(Box::new(timed));
+        timers.push((name, spent));
+    }
+    let stages = Arc::new(Mutex::new(StageTimes::default()));
+    node.add_sink(Box::new(StageSum(stages.clone())));
+    let start = Instant::now();
+    let errors = node.run(&AtomicBool::new(false));
+    run.wall = start.elapsed();
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    run.steps = node.status().steps_taken;
+    run.sim_seconds = node.world().time();
+    run.stages = *stages.lock().expect("bench stages");
+    run.sinks = timers
+        .into_iter()
+        .map(|(name, spent)| (name, *spent.lock().expect("bench timer")))
+        .collect();
+    run.rss = [rss[0], rss[1], resident_bytes()];
+    Ok(run)
 }

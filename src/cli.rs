@@ -27,6 +27,14 @@ fn positive_f32(s: &str) -> Result<f32, String> {
     }
 }
 
+/// Simulated seconds for a bench run: `0 < s ≤ 3600`.
+fn bench_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 3600.0 => Ok(v),
+        _ => Err(format!("expected 0 < seconds ≤ 3600, got `{s}`")),
+    }
+}
+
 /// A points rate: 0..=1000 Hz (0 = every step), as the node's `points.rate_hz`.
 fn points_rate(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
@@ -280,6 +288,32 @@ pub enum BenchCommand {
     /// and a closed box's energy, as iterations rise, the substep shrinks and the spacing
     /// shrinks, each against its physical reference (converge.md in --out).
     Converge(BenchConvergeArgs),
+    /// The node's own loop as fast as possible, with ROS 2 and iceoryx2 publishing (points
+    /// at 30 Hz): real-time factor, frames/s, the stages' and the sinks' shares of the
+    /// loop, memory per particle (realtime.md in --out).
+    Realtime(BenchRealtimeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchRealtimeArgs {
+    /// Scenes to run, one after the other.
+    #[arg(long = "scene", default_values = ["config/fountain.toml"])]
+    pub scenes: Vec<PathBuf>,
+    /// Simulated seconds per scene.
+    #[arg(long, default_value_t = 10.0, value_parser = bench_seconds)]
+    pub seconds: f64,
+    /// Directory for realtime.md (created if missing).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Leave ROS 2 off (only the loop and iceoryx2).
+    #[arg(long)]
+    pub no_ros2: bool,
+    /// Leave iceoryx2 off.
+    #[arg(long)]
+    pub no_iox2: bool,
+    /// Worker threads (default: one per core).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: Option<u32>,
 }
 
 #[derive(Debug, Args)]

@@ -9,9 +9,9 @@ use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use cli::{
-    BenchCommand, BenchConvergeArgs, BenchDambreakArgs, BenchStepArgs, BenchTradeArgs, Cli,
-    Command, InfoArgs, NotesArgs, NotesSource, PathChoice, PlotArgs, RecordArgs, RenderArgs,
-    ReplayArgs, RunArgs, SimulateArgs, WorldArgs,
+    BenchCommand, BenchConvergeArgs, BenchDambreakArgs, BenchRealtimeArgs, BenchStepArgs,
+    BenchTradeArgs, Cli, Command, InfoArgs, NotesArgs, NotesSource, PathChoice, PlotArgs,
+    RecordArgs, RenderArgs, ReplayArgs, RunArgs, SimulateArgs, WorldArgs,
 };
 use fountain::music::{self, Conductor, NoteSink};
 use fountain::offline::{DiagnosticsCsv, write_positions};
@@ -123,6 +123,7 @@ fn dispatch(command: Command, ros: RosArgs) -> Result<()> {
         Command::Bench(BenchCommand::Dambreak(args)) => bench_dambreak(args),
         Command::Bench(BenchCommand::Trade(args)) => bench_trade(args),
         Command::Bench(BenchCommand::Converge(args)) => bench_converge(args),
+        Command::Bench(BenchCommand::Realtime(args)) => bench_realtime(args),
         Command::Render(args) => render(args),
         Command::Plot(args) => plot(args),
         Command::Notes(args) => notes(args),
@@ -804,6 +805,78 @@ fn bench_step(args: BenchStepArgs) -> Result<()> {
             }
         }
     }
+    Ok(())
+}
+
+fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
+    use fountain::bench::{RealtimeRun, realtime, resident_bytes};
+    use fountain::node::Sink;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    // The global pool, as `run`'s: the sinks need not be Send, so the loop runs here.
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = args.threads {
+        pool = pool.num_threads(t as usize);
+    }
+    pool.build_global()
+        .context("cannot start the worker threads")?;
+    // The node's defaults (DDS on 127.0.0.1), points at 30 Hz, and names of its own so
+    // that a node running beside it is not disturbed.
+    let mut config = fountain::config::NodeConfig::default();
+    config.points.rate_hz = 30.0;
+    config.ros2.enabled = !args.no_ros2;
+    config.ros2.namespace = "/fountain_bench".into();
+    config.iox2.enabled = !args.no_iox2;
+    config.iox2.prefix = format!("fountain_bench_{}", std::process::id());
+    config
+        .validate(std::path::Path::new("(bench realtime)"))
+        .context("invalid node settings")?;
+    let mut table = format!(
+        "The node's loop as fast as possible on {} worker threads, {} s simulated per scene, ROS 2 {}, iceoryx2 {}, points at 30 Hz.\n\n{}\n",
+        rayon::current_num_threads(),
+        args.seconds,
+        if args.no_ros2 { "off" } else { "on" },
+        if args.no_iox2 { "off" } else { "on" },
+        RealtimeRun::HEADER
+    );
+    for scene in &args.scenes {
+        let rss = resident_bytes();
+        let world = load_world(&WorldArgs {
+            scene: scene.clone(),
+            seed: None,
+            threads: args.threads,
+        })?;
+        let rss = [rss, resident_bytes()];
+        eprintln!(
+            "{}: {} particles, {} simulated s ...",
+            world.params().name,
+            world.len(),
+            args.seconds
+        );
+        let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+        if config.ros2.enabled {
+            sinks.push(Box::new(
+                fountain::transport::ros2::Ros2Sink::create(&config, &world)
+                    .context("cannot start the ROS 2 node")?,
+            ));
+        }
+        if config.iox2.enabled {
+            sinks.push(Box::new(
+                fountain::transport::iox2::Iox2Sink::create(&config, &world)
+                    .context("cannot start the iceoryx2 adapter")?,
+            ));
+        }
+        let run = realtime(world, sinks, args.seconds, rss).map_err(|errors| {
+            let all: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
+            anyhow::anyhow!("a sink failed: {}", all.join("; "))
+        })?;
+        table += &run.row();
+        table.push('\n');
+    }
+    let path = args.out.join("realtime.md");
+    std::fs::write(&path, &table).with_context(|| format!("cannot write {}", path.display()))?;
+    println!("{table}");
+    eprintln!("wrote {}", path.display());
     Ok(())
 }
 

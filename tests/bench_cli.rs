@@ -7,9 +7,12 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Runs the binary; kills it by pid if it outlives `limit` (a hang, not a speed check).
+/// Its DDS domain is this file's own (`bench realtime` publishes on ROS 2).
 fn fountain(args: &[&str], limit: Duration) -> (bool, String, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_fountain"))
         .args(args)
+        .env("ROS_DOMAIN_ID", "227")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -164,13 +167,20 @@ fn simulate_with_the_governor_and_a_preset_reports_iterations() {
 
 #[test]
 fn bad_bench_flags_get_a_clear_error() {
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 8] = [
         (
             &["simulate", "--steps", "1", "--quality", "fastest"],
             "fast, balanced, accurate",
         ),
         (&["bench", "trade", "--rates", "5"], "--rates"),
         (&["bench", "trade", "--duration=-1"], "--duration"),
+        (&["bench", "realtime", "--seconds", "0"], "--seconds"),
+        (&["bench", "realtime", "--seconds", "nan"], "--seconds"),
+        (&["bench", "realtime", "--threads", "0"], "--threads"),
+        (
+            &["bench", "realtime", "--scene", "config/no-such.toml"],
+            "config/no-such.toml",
+        ),
         (
             &["bench", "dambreak", "--scene", "config/no-such.toml"],
             "config/no-such.toml",
@@ -182,4 +192,49 @@ fn bad_bench_flags_get_a_clear_error() {
         assert!(stderr.contains(want), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
+}
+
+#[test]
+fn realtime_reports_the_node_loop_with_both_transports_publishing() {
+    let out = tmp("realtime");
+    let (ok, stdout, stderr) = fountain(
+        &[
+            "bench",
+            "realtime",
+            "--scene",
+            "config/small.toml",
+            "--seconds",
+            "0.5",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        LIMIT,
+    );
+    assert!(ok, "{stderr}");
+    let table = std::fs::read_to_string(out.join("realtime.md")).unwrap();
+    assert!(stdout.contains(&table), "stdout is the table: {stdout}");
+    assert!(
+        table.contains("ROS 2 on, iceoryx2 on, points at 30 Hz"),
+        "{table}"
+    );
+    let row = table
+        .lines()
+        .find(|l| l.starts_with("| small |"))
+        .unwrap_or_else(|| panic!("no row for the scene: {table}"));
+    let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+    assert_eq!(cells.len(), 8, "{row}");
+    // 0.5 s at 60 Hz.
+    assert_eq!(cells[2], "30", "{row}");
+    let rtf: f64 = cells[3].parse().unwrap();
+    let fps: f64 = cells[4].parse().unwrap();
+    assert!(rtf > 0.0 && fps > 0.0, "{row}");
+    // One step is 1/60 s, so frames/s is 60 × the real-time factor (to rounding).
+    assert!((fps / (60.0 * rtf) - 1.0).abs() < 0.05, "{row}");
+    // Both sinks were timed, and they published (a sink's time is not zero).
+    for sink in ["ros2", "iox2"] {
+        assert!(cells[6].contains(sink), "{row}");
+    }
+    assert!(!cells[6].contains("(0.00 ms)"), "{row}");
 }
