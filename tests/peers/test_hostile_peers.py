@@ -1,0 +1,82 @@
+"""Demanding ROS 2 peers against `fountain run` (issue 17, case 7): service replies larger
+than one datagram (fragmented) reach rclpy and leave the client usable; a parameter flood
+is answered."""
+
+import time
+
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
+
+
+class Client:
+    """One rclpy client, used for every call (a lost reply used to block the next)."""
+
+    def __init__(self, ros, srv_type, name):
+        self.ros = ros
+        self.client = ros.node.create_client(srv_type, name)
+        ros.spin_until(self.client.service_is_ready, 20.0, f"service {name}")
+
+    def call(self, request, timeout=10.0):
+        future = self.client.call_async(request)
+        self.ros.spin_until(future.done, timeout, "a reply")
+        return future.result()
+
+
+def test_large_service_replies_reach_rclpy_and_the_client_goes_on(start_node, ros):
+    node = start_node()
+    get = Client(ros, GetParameters, "/fountain/get_parameters")
+    describe = Client(ros, DescribeParameters, "/fountain/describe_parameters")
+    names = ["pump_speed", "solver_iterations", "points_rate_hz", "use_sim_time"]
+
+    r = get.call(GetParameters.Request(names=names[:1]))
+    assert len(r.values) == 1 and r.values[0].double_value == 5.0
+    # 40 values: about 2.2 KB of reply, more than one datagram of 1452 bytes.
+    r = get.call(GetParameters.Request(names=names * 10))
+    assert len(r.values) == 40
+    assert [v.double_value for v in r.values[::4]] == [5.0] * 10
+    r = describe.call(DescribeParameters.Request(names=(names * 8)[:30]))
+    assert len(r.descriptors) == 30
+    assert [d.name for d in r.descriptors[:4]] == names
+    long_name = "p" * 2000
+    r = get.call(GetParameters.Request(names=[long_name]))
+    assert len(r.values) == 1 and r.values[0].type == 0, "not set"
+    r = describe.call(DescribeParameters.Request(names=[long_name]))
+    assert len(r.descriptors) <= 1
+    # The same clients answer a small call afterwards.
+    r = get.call(GetParameters.Request(names=names[:1]))
+    assert len(r.values) == 1 and r.values[0].double_value == 5.0
+    assert len(describe.call(DescribeParameters.Request(names=names[:1])).descriptors) == 1
+    lst = Client(ros, ListParameters, "/fountain/list_parameters")
+    assert set(names) <= set(lst.call(ListParameters.Request()).result.names)
+    assert node.stop() == 0
+    assert "panicked" not in node.output(), node.output()[-3000:]
+
+
+def test_a_parameter_flood_is_answered(start_node, ros):
+    """1,000 calls, ten in flight at a time (a ROS 2 client's default request history is
+    keep-last 10), every fifth one with a 40-value (fragmented) reply."""
+    node = start_node()
+    get = Client(ros, GetParameters, "/fountain/get_parameters")
+    names = ["pump_speed", "solver_iterations", "points_rate_hz", "use_sim_time"]
+    total, in_flight, answered, sent = 1000, [], 0, 0
+    deadline = time.monotonic() + 120.0
+    while (sent < total or in_flight) and time.monotonic() < deadline:
+        while sent < total and len(in_flight) < 10:
+            k = 40 if sent % 5 == 0 else 1
+            req = GetParameters.Request(names=(names * 10)[:k])
+            in_flight.append((k, get.client.call_async(req), time.monotonic()))
+            sent += 1
+        ros.executor.spin_once(timeout_sec=0.05)
+        still = []
+        for k, f, t in in_flight:
+            if f.done():
+                assert len(f.result().values) == k
+                answered += 1
+            elif time.monotonic() - t > 10.0:
+                raise AssertionError(f"a call unanswered for 10 s ({answered} answered)")
+            else:
+                still.append((k, f, t))
+        in_flight = still
+    print(f"{answered} of {total} calls answered")
+    assert answered == total
+    assert node.stop() == 0
+    assert "panicked" not in node.output(), node.output()[-3000:]
