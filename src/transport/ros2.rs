@@ -3,12 +3,15 @@
 //! parameters into the node's inbox.
 //!
 //! QoS: every publisher is Reliable, keep-last (depth `ros2.depth`, default 2), Volatile
-//! (markers: TransientLocal, so a late rviz2 gets the box), and never waits when a
-//! reader's window is full (`WhenFull::Fail`: the sample is dropped for that reader and
-//! counted). Reliable, because rviz2's and rclpy's default subscriptions are Reliable and
-//! a BestEffort writer would not match them; Reliable writers still serve BestEffort
-//! readers. Keep-last and no waiting, so a slow or dead subscriber costs at most `depth`
-//! samples of memory and never blocks the simulation.
+//! (markers: TransientLocal, so a late rviz2 gets the box), and never waits when the
+//! writer cannot take a sample (`WhenFull::Fail`: the sample is dropped and counted; with
+//! keep-last that is only when the socket stops draining). Reliable, because rviz2's and
+//! rclpy's default subscriptions are Reliable and a BestEffort writer would not match
+//! them; Reliable writers still serve BestEffort readers. Keep-last and no waiting, so a
+//! slow or dead subscriber costs at most `depth` samples of memory and never blocks the
+//! simulation: the newest sample replaces the oldest whether or not every reader has
+//! acknowledged it (RustDDS kept every unacknowledged one; fixed in `vendor/rustdds`,
+//! see vendor/README.md).
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::sync::Mutex;

@@ -1,10 +1,65 @@
-"""Demanding ROS 2 peers against `fountain run` (issue 17, case 7): service replies larger
-than one datagram (fragmented) reach rclpy and leave the client usable; a parameter flood
-is answered."""
+"""Dying and demanding ROS 2 peers against `fountain run` (issue 17, cases 6 and 7): a
+`/fountain/points` subscriber killed with SIGKILL costs the node no memory while its lease
+runs out; service replies larger than one datagram (fragmented) reach rclpy and leave the
+client usable; a parameter flood is answered."""
 
+import select
+import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
+
+HERE = Path(__file__).resolve().parent
+
+
+def rss_mb(pid):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    raise AssertionError(f"no VmRSS for pid {pid}")
+
+
+def read_line(proc, timeout):
+    """One line of `proc`'s stdout within `timeout` s, else None."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    return proc.stdout.readline() if ready else None
+
+
+def test_a_killed_points_reader_costs_the_node_no_memory(start_node):
+    node = start_node()
+    reader = subprocess.Popen(
+        [sys.executable, str(HERE / "points_reader.py"), "--clouds", "10"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = read_line(reader, 30.0)
+        assert line and line.startswith("ready"), f"the reader got no clouds: {line!r}"
+        time.sleep(2.0)
+        before = rss_mb(node.proc.pid)
+        reader.send_signal(signal.SIGKILL)
+        reader.wait(timeout=10)
+        # Fast DDS's default lease is 20 s: for all of this window the node still
+        # counts the dead reader as matched, and it never acknowledges anything.
+        samples = []
+        for _ in range(15):
+            time.sleep(1.0)
+            samples.append(rss_mb(node.proc.pid))
+        growth = max(samples) - before
+        print(f"node RSS {before:.0f} MB before the kill, {samples} MB after")
+        # Upstream RustDDS kept every cloud for the dead reader: +36 MB in 15 s.
+        assert growth < 8.0, f"RSS grew {growth:.1f} MB after the reader died: {samples}"
+        assert node.proc.poll() is None, node.output()[-3000:]
+    finally:
+        if reader.poll() is None:
+            reader.kill()
+            reader.wait(timeout=10)
+    assert node.stop() == 0, node.output()[-3000:]
+    assert "panicked" not in node.output()
 
 
 class Client:
