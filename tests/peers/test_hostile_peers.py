@@ -135,3 +135,25 @@ def test_a_parameter_flood_is_answered(start_node, ros):
     assert answered == total
     assert node.stop() == 0
     assert "panicked" not in node.output(), node.output()[-3000:]
+
+
+def test_a_pipelined_parameter_flood_is_answered(start_node, ros):
+    """1,000 calls sent at once by a client with the parameter services' QoS of rclcpp
+    (`rclcpp::ParametersQoS`: keep-last 1000, as rclcpp's AsyncParametersClient uses), so
+    the client keeps every request and reply. ros2-client's parameter services kept only
+    the last request (keep-last 1): 875 of 1,000 were answered."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    node = start_node()
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    client = ros.node.create_client(GetParameters, "/fountain/get_parameters", qos_profile=qos)
+    ros.spin_until(client.service_is_ready, 20.0, "service /fountain/get_parameters")
+    futures = [client.call_async(GetParameters.Request(names=["pump_speed"])) for _ in range(1000)]
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end and not all(f.done() for f in futures):
+        ros.executor.spin_once(timeout_sec=0.05)
+    answered = sum(f.done() for f in futures)
+    print(f"{answered} of 1000 pipelined calls answered")
+    assert answered == 1000
+    assert all(len(f.result().values) == 1 for f in futures)
+    assert node.stop() == 0
