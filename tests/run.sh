@@ -25,15 +25,16 @@ echo "== building"
 cargo build --all-targets --locked
 
 echo "== tests"
-# The fuzz harness (tests/fuzz.rs) and the soak (tests/soak.rs) at their CI budgets;
-# raise them for a long run.
+# The fuzz harness (tests/fuzz.rs) and the soaks (tests/soak.rs, and with DDS peers
+# tests/peers/test_soak_peers.py, FOUNTAIN_PEER_SOAK_STEPS) at their CI budgets; raise
+# them for a long run.
 export FOUNTAIN_FUZZ_CASES="${FOUNTAIN_FUZZ_CASES:-48}"
 export FOUNTAIN_SOAK_STEPS="${FOUNTAIN_SOAK_STEPS:-2000}"
 cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
-echo "== the vendored RustDDS's network tests (the loopback pin, vendor/README.md)"
-(cd vendor/rustdds && CARGO_TARGET_DIR=../../target/vendor-rustdds cargo test --locked --lib network::)
+echo "== the vendored RustDDS's tests of its patches (vendor/README.md: the loopback pin, DATA_FRAG inline QoS, KeepLast depth, detached payloads)"
+(cd vendor/rustdds && CARGO_TARGET_DIR=../../target/vendor-rustdds cargo test --locked --lib -- network:: data_frag writer_send_buffer detached)
 
 echo "== peer tests (rclpy, iceoryx2, mcap readers)"
 if ! command -v tcpdump >/dev/null 2>&1; then
