@@ -27,12 +27,12 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 
 HERE = Path(__file__).resolve().parent
 STEPS = int(os.environ.get("FOUNTAIN_PEER_SOAK_STEPS", "2000"))
-# RSS warms up over the first ~10,000 steps of this churn (allocator arenas, discovery
-# entries of peers whose lease has not run out), then stays flat: 38 -> 47 MB by step
-# 10,800 and 47.0 MB from there to step 20,000 in a 20,000-step run. So the second half
+# RSS warms up early in this churn (allocator arenas, discovery entries of peers whose
+# lease has not run out), then stays flat: in a 20,000-step run, 23 MB at start, 31.6 MB
+# at step 1,700, 33.0 at step 10,000, 33.3 at the end (36.2 at most). So the second half
 # of a run may grow by RSS_HALF_SLACK_MB, the whole run from its first tenth by
 # RSS_SLACK_MB. A reader's samples kept until its lease runs out (issue 17, case 6)
-# cost 2.4 MB/s.
+# cost 2.4 MB/s; received samples pinning 256 KB receive chunks, 40 MB in 2,000 steps.
 RSS_HALF_SLACK_MB = 5.0
 RSS_SLACK_MB = 16.0
 
