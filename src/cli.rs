@@ -195,6 +195,10 @@ pub struct ReplayArgs {
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
     #[arg(long, value_name = "PREFIX")]
     pub iox2_prefix: Option<String>,
+    /// Show the replay in the web view (the controls are off: a recording takes no
+    /// inputs).
+    #[command(flatten)]
+    pub web: WebArgs,
 }
 
 #[derive(Debug, Args)]
@@ -524,4 +528,35 @@ pub struct RunArgs {
     pub record: Option<PathBuf>,
     #[command(flatten)]
     pub record_options: RecordArgs,
+    #[command(flatten)]
+    pub web: WebArgs,
+}
+
+/// The web view's flags, shared by `run` and `replay`.
+#[derive(Debug, Args)]
+pub struct WebArgs {
+    /// Serve the web view (a live 3D view with the controls) at http://ADDR/ (default:
+    /// web.address of the node file, 127.0.0.1:8080; port 0 = any free port). The log
+    /// prints the URL.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    pub web: Option<String>,
+    /// Let --web serve on an address other than loopback (web.allow_remote = true):
+    /// anyone who can reach it can drive the fountain.
+    #[arg(long)]
+    pub web_allow_remote: bool,
+}
+
+impl WebArgs {
+    /// Applies the flags to the node file's `[web]`.
+    pub fn apply(&self, c: &mut fountain::config::node::WebConfig) {
+        if let Some(a) = &self.web {
+            c.enabled = true;
+            if !a.is_empty() {
+                c.address = a.clone();
+            }
+        }
+        if self.web_allow_remote {
+            c.allow_remote = true;
+        }
+    }
 }

@@ -269,6 +269,7 @@ fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
     if let Some(p) = &args.iox2_prefix {
         config.iox2.prefix = p.clone();
     }
+    args.web.apply(&mut config.web);
     let original = config.ros2.name.clone();
     let (name, fqn) = apply_ros_names(&mut config, &ros, &original);
     config.ros2.name = name;
@@ -332,6 +333,7 @@ fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
     } else {
         None
     };
+    let web = web_sink(&config, &world)?;
     let recording = match &args.record {
         Some(path) => {
             let r = &config.ros2;
@@ -379,6 +381,9 @@ fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
     }
     if let Some(rec) = recording {
         node.add_sink(Box::new(rec));
+    }
+    if let Some(web) = web {
+        node.add_sink(Box::new(web));
     }
     // As if set through the parameter services before the first step (so a recording
     // holds them among its inputs): `pump_speed` holds the pump in manual mode.
@@ -430,6 +435,20 @@ fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
         return Err(e.into());
     }
     Ok(())
+}
+
+/// The web view's sink, when `[web]` or `--web` asks for it.
+fn web_sink(
+    config: &fountain::config::NodeConfig,
+    world: &World,
+) -> Result<Option<fountain::transport::web::WebSink>> {
+    if !config.web.enabled {
+        return Ok(None);
+    }
+    let web = fountain::transport::web::WebSink::create(&config.web, world)
+        .context("cannot start the web view")?;
+    log::info!("web view at {}", web.server().url());
+    Ok(Some(web))
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
@@ -1413,6 +1432,7 @@ fn replay_ros2(
     if let Some(p) = &args.iox2_prefix {
         config.iox2.prefix = p.clone();
     }
+    args.web.apply(&mut config.web);
     let (node_name, fqn) = apply_ros_names(&mut config, ros, REPLAY_NODE);
     config
         .validate(std::path::Path::new("(command line)"))
@@ -1469,8 +1489,20 @@ fn replay_ros2(
     } else {
         None
     };
-    if ros2.is_none() && iox2.is_none() {
-        anyhow::bail!("nothing to republish on: ROS 2 and iceoryx2 are both off");
+    let mut web = if config.web.enabled {
+        let scene = rec
+            .metadata
+            .get("scene")
+            .and_then(|t| fountain::config::parse_recorded_scene(t).ok());
+        let w = fountain::transport::web::WebTarget::create(&config.web, scene.as_ref())
+            .context("cannot start the web view")?;
+        log::info!("web view at {}", w.server().url());
+        Some(w)
+    } else {
+        None
+    };
+    if ros2.is_none() && iox2.is_none() && web.is_none() {
+        anyhow::bail!("nothing to republish on: ROS 2, iceoryx2 and the web view are all off");
     }
     if args.wait_for_subscribers
         && let Some(r) = &ros2
@@ -1507,6 +1539,9 @@ fn replay_ros2(
     let mut targets: Vec<&mut dyn Target> = Vec::new();
     if let Some(t) = iox2_target.as_mut() {
         targets.push(t);
+    }
+    if let Some(w) = web.as_mut() {
+        targets.push(w);
     }
     if let Some(r) = ros2.as_mut() {
         targets.push(r);

@@ -104,3 +104,34 @@ fn diagnostics_warn_below_the_configured_real_time_factor() {
     );
     assert_eq!(level(0.0), DiagnosticStatus::OK);
 }
+
+#[test]
+fn web_settings_are_off_loopback_and_checked() {
+    let c = NodeConfig::default();
+    assert!(!c.web.enabled);
+    assert_eq!(c.web.address, "127.0.0.1:8080");
+    assert!(!c.web.allow_remote);
+    for (text, key) in [
+        ("[web]\naddress = \"localhost:8080\"\n", "web.address"),
+        ("[web]\naddress = \"127.0.0.1\"\n", "web.address"),
+        ("[web]\naddress = \"0.0.0.0:8080\"\n", "web.address"),
+        ("[web]\naddress = \"192.168.1.2:80\"\n", "web.allow_remote"),
+        ("[web]\nmax_clients = 0\n", "web.max_clients"),
+        ("[web]\nmax_clients = 65\n", "web.max_clients"),
+        ("[web]\nrate_hz = 0.0\n", "web.rate_hz"),
+        ("[web]\nrate_hz = nan\n", "web.rate_hz"),
+        ("[web]\nrate_hz = 1000.0\n", "web.rate_hz"),
+    ] {
+        let e = parse_node_config(text, Path::new("x.toml")).unwrap_err();
+        assert!(e.to_string().contains(key), "{text}: {e}");
+    }
+    let e = parse_node_config("[web]\nport = 8080\n", Path::new("x.toml")).unwrap_err();
+    assert!(matches!(e, NodeConfigError::Parse { .. }), "{e}");
+    let c = parse_node_config(
+        "[web]\nenabled = true\naddress = \"0.0.0.0:9000\"\nallow_remote = true\n",
+        Path::new("x"),
+    )
+    .unwrap();
+    assert!(c.web.enabled && c.web.allow_remote);
+    assert!(parse_node_config("[web]\naddress = \"[::1]:0\"\n", Path::new("x")).is_ok());
+}

@@ -26,6 +26,8 @@ pub struct NodeConfig {
     pub iox2: Iox2Config,
     /// The real-time governor.
     pub governor: GovernorConfig,
+    /// The web view (`--web`).
+    pub web: WebConfig,
 }
 
 /// How the loop keeps time.
@@ -221,6 +223,40 @@ impl Default for GovernorConfig {
     }
 }
 
+/// Default address of the web view.
+pub const DEFAULT_WEB_ADDRESS: &str = "127.0.0.1:8080";
+
+/// The web view (`[web]`, `--web [ADDR]`): a page and a WebSocket on their own threads
+/// (see [`crate::transport::web`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WebConfig {
+    /// Serve the web view (default: `false`; `--web` turns it on).
+    pub enabled: bool,
+    /// `IP:PORT` to listen on (default: `"127.0.0.1:8080"`; port 0: any free port, the
+    /// log says which). Loopback only unless `allow_remote`.
+    pub address: String,
+    /// Allow an address other than loopback (default: `false`; `--web-allow-remote`).
+    /// Anyone who can reach it can pause, reset and drive the fountain.
+    pub allow_remote: bool,
+    /// Most pages attached at once (default: `8`), `1..=64`; more are refused.
+    pub max_clients: usize,
+    /// Frames sent to the pages, simulated Hz (default: `30`), `1..=240`.
+    pub rate_hz: f64,
+}
+
+impl Default for WebConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            address: DEFAULT_WEB_ADDRESS.into(),
+            allow_remote: false,
+            max_clients: 8,
+            rate_hz: 30.0,
+        }
+    }
+}
+
 /// Why a node file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeConfigError {
@@ -353,6 +389,31 @@ impl NodeConfig {
             if !(1..=max).contains(&v) {
                 return bad(key, v.to_string(), allowed);
             }
+        }
+        let w = &self.web;
+        match w.address.parse::<std::net::SocketAddr>() {
+            Err(_) => {
+                return bad(
+                    "web.address",
+                    format!("{:?}", w.address),
+                    "IP:PORT (e.g. 127.0.0.1:8080)",
+                );
+            }
+            Ok(a) if !a.ip().is_loopback() && !w.allow_remote => {
+                return bad(
+                    "web.address",
+                    format!("{:?}", w.address),
+                    "a loopback address (127.0.0.1, ::1) unless web.allow_remote = true \
+                     (--web-allow-remote)",
+                );
+            }
+            Ok(_) => {}
+        }
+        if !(1..=64).contains(&w.max_clients) {
+            return bad("web.max_clients", w.max_clients.to_string(), "1..=64");
+        }
+        if !(w.rate_hz.is_finite() && (1.0..=240.0).contains(&w.rate_hz)) {
+            return bad("web.rate_hz", w.rate_hz.to_string(), "1..=240 Hz");
         }
         // iceoryx2 service names become file names: keep them to a portable set.
         let ok_prefix = !x.prefix.is_empty()

@@ -8,3 +8,4 @@ pub mod mcap;
 pub mod replay;
 pub mod ros2;
 pub mod ros2_notes;
+pub mod web;

@@ -407,7 +407,7 @@ impl<'a> Iox2Target<'a> {
 }
 
 /// Whether a cloud has the 32-byte layout of [`crate::frame::Particle`].
-fn fountain_layout(c: &PointCloud2) -> bool {
+pub fn fountain_layout(c: &PointCloud2) -> bool {
     let names = ["x", "y", "z", "density", "vx", "vy", "vz", "rgb"];
     c.point_step == 32
         && !c.is_bigendian
