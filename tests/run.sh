@@ -9,10 +9,13 @@ if ! command -v cargo-nextest >/dev/null 2>&1; then
     cargo install --locked cargo-nextest
 fi
 
-# sox and espeak-ng make the tones and the speech of tests/notes_cli.rs.
+# sox and espeak-ng make the tones and the speech of tests/notes_cli.rs (sox also the
+# fake microphone's tone of tests/web); chromium and node run the web view's browser tests.
 missing=()
 command -v sox >/dev/null 2>&1 || missing+=(sox)
 command -v espeak-ng >/dev/null 2>&1 || missing+=(espeak-ng)
+command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+command -v npm >/dev/null 2>&1 || missing+=(nodejs npm)
 if [ ${#missing[@]} -gt 0 ]; then
     echo "== installing ${missing[*]}"
     sudo_=""
@@ -32,6 +35,9 @@ export FOUNTAIN_SOAK_STEPS="${FOUNTAIN_SOAK_STEPS:-2000}"
 cargo nextest run --locked --no-fail-fast
 echo "== doc tests"
 cargo test --doc --locked
+echo "== the web view in a real browser (Debian's headless chromium, playwright-core from npm)"
+(cd tests/web && npm ci --no-audit --no-fund --loglevel=error)
+(cd tests/web && FOUNTAIN_BIN="$PWD/../../target/debug/fountain" node --test web.test.mjs)
 echo "== the vendored RustDDS's network tests (the loopback pin, vendor/README.md)"
 (cd vendor/rustdds && CARGO_TARGET_DIR=../../target/vendor-rustdds cargo test --locked --lib network::)
 
