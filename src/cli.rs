@@ -442,6 +442,10 @@ pub struct RenderArgs {
     /// Leave out the basin's edges.
     #[arg(long)]
     pub no_basin: bool,
+    /// particles (shaded spheres) or surface (water: screen-space fluid rendering, as the
+    /// web view's Surface look).
+    #[arg(long, default_value = "particles", value_name = "LOOK")]
+    pub look: fountain::render::Look,
     /// Output: OUT.png (one frame), OUT.gif (an animation) or a folder (numbered PNGs).
     #[arg(long, short, value_name = "OUT")]
     pub output: PathBuf,

@@ -1203,6 +1203,7 @@ fn render(args: RenderArgs) -> Result<()> {
         zoom: args.zoom,
     };
     opts.color_by = args.color_by;
+    opts.look = args.look;
     opts.color_range = args.color_range;
     opts.particle_radius = args.radius.unwrap_or(0.75 * spacing);
     opts.draw_basin = !args.no_basin;

@@ -498,3 +498,40 @@ fn bad_options_are_refused_with_the_key() {
     o.basin.max = [0.0, 1.0, 1.0];
     assert_eq!(Renderer::new(o).err().unwrap().key, "basin");
 }
+
+#[test]
+fn the_surface_look_draws_water_the_same_at_any_thread_count() {
+    let particles = block([0.5, 0.5, 0.0], [3.5, 3.5, 0.6], 0xff0000);
+    let mut o = options(Camera::default());
+    o.look = fountain::render::Look::Surface;
+    let render = |o: &RenderOptions, threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| Renderer::new(o.clone()).unwrap().render(&particles))
+    };
+    let one = render(&o, 1);
+    assert_eq!(one, render(&o, 2));
+    assert_eq!(one, render(&o, 3));
+    // Water, not the red beads: where the pool is, blue and green outweigh red.
+    let covered: Vec<_> = one.pixels().filter(|p| p.0 != BACKGROUND).collect();
+    assert!(
+        covered.len() > (W * H / 20) as usize,
+        "{} pixels",
+        covered.len()
+    );
+    let blue = covered
+        .iter()
+        .filter(|p| p[2] > p[0] && p[1] > p[0])
+        .count();
+    assert!(
+        blue * 10 > covered.len() * 9,
+        "{blue} of {} blue",
+        covered.len()
+    );
+    o.look = fountain::render::Look::Particles;
+    let beads = render(&o, 1);
+    assert!(beads.pixels().filter(|p| p[0] > p[2]).count() > covered.len() / 2);
+    assert!("water".parse::<fountain::render::Look>().is_err());
+}

@@ -31,7 +31,7 @@ pub use camera::{Aabb, Camera, FIELD_OF_VIEW_DEG, NEAR, View};
 pub use colour::{ColorBy, UnknownColorMode, colour_map, unpack_rgb};
 pub use output::{FrameWriter, WriteError, write_png};
 pub use raster::{
-    BACKGROUND, BASIN_LINE, DEFAULT_PARTICLE_RADIUS, InvalidSize, MAX_SIDE, RenderOptions,
+    BACKGROUND, BASIN_LINE, DEFAULT_PARTICLE_RADIUS, InvalidSize, Look, MAX_SIDE, RenderOptions,
     Renderer, Size,
 };
 pub use source::{FrameSource, RecordingFrames, Selection, SimulationFrames, SourceError};

@@ -72,6 +72,31 @@ impl std::fmt::Display for Size {
     }
 }
 
+/// How the particles are drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Look {
+    /// Shaded sphere impostors, one per particle (the default).
+    #[default]
+    Particles,
+    /// A water surface, by screen-space fluid rendering (van der Laan et al. 2009, the
+    /// paper's reference \[9\], as the web view does it): the spheres' depth, smoothed by
+    /// a bilateral filter, normals from the smoothed depth, Fresnel reflection of a sky
+    /// gradient and Beer–Lambert absorption through the splatted thickness.
+    Surface,
+}
+
+impl std::str::FromStr for Look {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "particles" => Ok(Look::Particles),
+            "surface" => Ok(Look::Surface),
+            _ => Err(format!("unknown look `{s}`: expected particles or surface")),
+        }
+    }
+}
+
 /// Everything a picture depends on besides the particles.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
@@ -93,6 +118,8 @@ pub struct RenderOptions {
     pub color_range: Option<(f32, f32)>,
     /// Particle radius, m (default: [`DEFAULT_PARTICLE_RADIUS`]), greater than 0.
     pub particle_radius: f32,
+    /// Particles or a water surface (default: particles).
+    pub look: Look,
 }
 
 impl RenderOptions {
@@ -106,6 +133,7 @@ impl RenderOptions {
             color_by: ColorBy::Id,
             color_range: None,
             particle_radius: DEFAULT_PARTICLE_RADIUS,
+            look: Look::Particles,
         }
     }
 
@@ -173,6 +201,9 @@ pub struct Renderer {
     splats: Vec<Splat>,
     bins: Vec<Vec<u32>>,
     depth: Vec<f32>,
+    /// The surface look's thickness and scratch buffers (empty for particles).
+    thickness: Vec<f32>,
+    scratch: Vec<f32>,
 }
 
 impl Renderer {
@@ -186,6 +217,8 @@ impl Renderer {
             splats: Vec::new(),
             bins: vec![Vec::new(); (height as usize).div_ceil(BAND)],
             depth: vec![f32::INFINITY; width as usize * height as usize],
+            thickness: Vec::new(),
+            scratch: Vec::new(),
             options,
         })
     }
@@ -267,10 +300,145 @@ impl Renderer {
                     }
                 }
             });
+        if self.options.look == Look::Surface {
+            self.surface(img);
+        }
         if self.options.draw_basin {
             self.draw_basin(img);
         }
         debug_assert_eq!(self.depth.len(), w * h);
+    }
+
+    /// The surface look, over the particles just drawn (their sphere depths in
+    /// `self.depth`): thickness splats, two bilateral passes over the depth (rows, then
+    /// columns), then each covered pixel shaded as water. Every pass is a function of the
+    /// previous pass's buffer alone, so the thread count changes no pixel.
+    fn surface(&mut self, img: &mut RgbImage) {
+        let Size { width, height } = self.options.size;
+        let (w, h) = (width as usize, height as usize);
+        let world_r = self.options.particle_radius;
+        // Thickness: every sphere's chord, summed, depth-blind.
+        self.thickness.clear();
+        self.thickness.resize(w * h, 0.0);
+        let (splats, bins) = (&self.splats, &self.bins);
+        self.thickness
+            .par_chunks_mut(BAND * w)
+            .enumerate()
+            .for_each(|(band, thick)| {
+                let y0 = band * BAND;
+                let rows = thick.len() / w;
+                for &i in &bins[band] {
+                    let s = &splats[i as usize];
+                    let top = ((s.y - s.r).floor().max(y0 as f32) as usize).max(y0);
+                    let bottom = ((s.y + s.r).ceil() as usize).min(y0 + rows);
+                    let left = (s.x - s.r).floor().max(0.0) as usize;
+                    let right = ((s.x + s.r).ceil() as usize).min(w);
+                    let inv_r = 1.0 / s.r;
+                    for y in top..bottom {
+                        let dy = (y as f32 + 0.5 - s.y) * inv_r;
+                        for x in left..right {
+                            let dx = (x as f32 + 0.5 - s.x) * inv_r;
+                            let d2 = dx * dx + dy * dy;
+                            if d2 <= 1.0 {
+                                thick[(y - y0) * w + x] += 2.0 * world_r * (1.0 - d2).sqrt();
+                            }
+                        }
+                    }
+                }
+            });
+        // The filter spans about two particles on the image (their mean radius, in id
+        // order: a fixed sum).
+        let (mut sum, mut n) = (0.0f64, 0u32);
+        for s in self.splats.iter().filter(|s| s.r > 0.0) {
+            sum += s.r as f64;
+            n += 1;
+        }
+        let radius_px = if n > 0 {
+            (2.0 * sum / n as f64) as f32
+        } else {
+            0.0
+        }
+        .clamp(1.0, 24.0);
+        let fall = 2.0 * world_r;
+        self.scratch.clear();
+        self.scratch.resize(w * h, f32::INFINITY);
+        bilateral(
+            &self.depth,
+            &mut self.scratch,
+            w,
+            h,
+            (1, 0),
+            radius_px,
+            fall,
+        );
+        bilateral(
+            &self.scratch,
+            &mut self.depth,
+            w,
+            h,
+            (0, 1),
+            radius_px,
+            fall,
+        );
+        let (depth, thick, focal) = (&self.depth, &self.thickness, self.view.focal);
+        let light = Vec3::new(-0.45, 0.6, 0.66).normalize();
+        let bg = BACKGROUND.map(|c| c as f32);
+        img.as_mut()
+            .par_chunks_mut(w * 3)
+            .enumerate()
+            .for_each(|(y, row)| {
+                for x in 0..w {
+                    let k = y * w + x;
+                    let z = depth[k];
+                    if !z.is_finite() {
+                        continue;
+                    }
+                    // The depth's slope along each axis, the one-sided difference of the
+                    // smaller step (an edge is not smoothed into its background).
+                    let slope = |a: Option<usize>, b: Option<usize>| {
+                        let fa = a.map(|i| depth[i]).filter(|d| d.is_finite()).map(|d| z - d);
+                        let fb = b.map(|i| depth[i]).filter(|d| d.is_finite()).map(|d| d - z);
+                        match (fa, fb) {
+                            (Some(p), Some(q)) => {
+                                if p.abs() < q.abs() {
+                                    p
+                                } else {
+                                    q
+                                }
+                            }
+                            (Some(p), None) => p,
+                            (None, Some(q)) => q,
+                            (None, None) => 0.0,
+                        }
+                    };
+                    let zu = slope((x > 0).then(|| k - 1), (x + 1 < w).then_some(k + 1));
+                    let zv = slope((y > 0).then(|| k - w), (y + 1 < h).then_some(k + w));
+                    // Camera frame: x right, y up, z towards the eye (image rows go down).
+                    let n = Vec3::new(-zu * focal / z, zv * focal / z, 1.0).normalize();
+                    let cos_t = n.z.clamp(0.0, 1.0);
+                    let fresnel = 0.06 + 0.94 * (1.0 - cos_t).powi(5);
+                    let refl = 2.0 * n.z * n - Vec3::Z;
+                    let t = (0.5 * refl.y + 0.5).clamp(0.0, 1.0);
+                    let sky = [
+                        13.0 + (140.0 - 13.0) * t,
+                        15.0 + (178.0 - 15.0) * t,
+                        20.0 + (230.0 - 20.0) * t,
+                    ];
+                    // The chords overlap (a sphere of radius 0.75 spacing holds 1.77 cells
+                    // of water): thickness in metres of water is about their sum / 1.77.
+                    let th = thick[k] / 1.77;
+                    let absorb = [5.0f32, 1.6, 0.8].map(|a| (-a * th).exp());
+                    let lit = 0.45 + 0.55 * n.dot(light).max(0.0);
+                    let water = [40.0 * lit, 150.0 * lit, 215.0 * lit];
+                    let half = (light + Vec3::Z).normalize();
+                    let spec = n.dot(half).max(0.0).powi(60) * 200.0;
+                    for c in 0..3 {
+                        let refr = bg[c] * absorb[c] + water[c] * (1.0 - absorb[c]);
+                        let v = refr * (1.0 - fresnel) + sky[c] * fresnel + spec;
+                        row[3 * x + c] = v.round().clamp(0.0, 255.0) as u8;
+                    }
+                }
+            });
     }
 
     fn project(&mut self, particles: &[Particle]) {
@@ -380,6 +548,53 @@ impl Renderer {
             }
         }
     }
+}
+
+/// One pass of a bilateral filter along `step` (`(1, 0)` rows, `(0, 1)` columns): a
+/// Gaussian in pixels (σ = `radius_px`/2) times a Gaussian in the depth difference
+/// (scale `fall`, m); background pixels (infinite depth) neither take nor give.
+fn bilateral(
+    src: &[f32],
+    dst: &mut [f32],
+    w: usize,
+    h: usize,
+    step: (usize, usize),
+    radius_px: f32,
+    fall: f32,
+) {
+    let reach = radius_px.ceil() as isize;
+    let sigma2 = 2.0 * (0.5 * radius_px).max(0.5).powi(2);
+    let weights: Vec<f32> = (-reach..=reach)
+        .map(|i| (-((i * i) as f32) / sigma2).exp())
+        .collect();
+    dst.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, out) in row.iter_mut().enumerate() {
+            let d0 = src[y * w + x];
+            if !d0.is_finite() {
+                *out = d0;
+                continue;
+            }
+            let (mut sum, mut wsum) = (0.0f32, 0.0f32);
+            for (j, i) in (-reach..=reach).enumerate() {
+                let (xx, yy) = (
+                    x as isize + i * step.0 as isize,
+                    y as isize + i * step.1 as isize,
+                );
+                if xx < 0 || yy < 0 || xx >= w as isize || yy >= h as isize {
+                    continue;
+                }
+                let d = src[yy as usize * w + xx as usize];
+                if !d.is_finite() {
+                    continue;
+                }
+                let dd = (d - d0) / fall;
+                let wt = weights[j] * (-dd * dd).exp();
+                sum += d * wt;
+                wsum += wt;
+            }
+            *out = if wsum > 0.0 { sum / wsum } else { d0 };
+        }
+    });
 }
 
 /// Cuts the part of segment `a`–`b` that lies nearer than [`NEAR`]; `None` if all of it does.
