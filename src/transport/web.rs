@@ -561,7 +561,12 @@ impl Head {
 fn read_head(stream: &mut TcpStream) -> Result<Head, &'static str> {
     let mut buf = Vec::with_capacity(1024);
     let mut byte = [0u8; 512];
+    // A whole head within this, however slowly it trickles in.
+    let deadline = Instant::now() + Duration::from_secs(5);
     let end = loop {
+        if Instant::now() > deadline {
+            return Err("408 Request Timeout");
+        }
         if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
             break i;
         }
