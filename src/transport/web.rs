@@ -48,6 +48,8 @@ pub const MAX_HEAD_BYTES: usize = 8 * 1024;
 pub const QUEUE: usize = 256;
 /// Messages one page may send per second (a live microphone sends 100 notes a second).
 pub const MAX_MESSAGES_PER_SECOND: u32 = 400;
+/// Refusals a page is told of per second (the rest are only counted).
+const NOTICES_PER_SECOND: u32 = 20;
 /// Connections besides the WebSockets (page loads), at most.
 const EXTRA_CONNECTIONS: usize = 8;
 /// A client that cannot take a byte for this long is dropped.
@@ -730,7 +732,9 @@ fn websocket(
         let config = WebSocketConfig::default()
             .max_message_size(Some(MAX_MESSAGE_BYTES))
             .max_frame_size(Some(MAX_MESSAGE_BYTES))
-            .max_write_buffer_size(64 << 20);
+            // One frame of the largest scene a budget allows and its diagnostics; we
+            // write a frame only once the last one is out.
+            .max_write_buffer_size(32 << 20);
         let ws = WebSocket::from_raw_socket(stream, Role::Server, Some(config));
         Client {
             ws,
@@ -772,8 +776,9 @@ impl Client<'_> {
             .lock()
             .map(|l| l.hello.clone())
             .unwrap_or_default();
-        if self.ws.write(Message::text(hello)).is_err() {
-            return;
+        match self.ws.write(Message::text(hello)) {
+            Err(e) if !would_block(&e) => return,
+            _ => {}
         }
         let (mut seen, mut pending, mut stalled_since) = (0u64, true, None::<Instant>);
         loop {
@@ -892,7 +897,11 @@ impl Client<'_> {
         } else {
             r
         };
-        if let Err(e) = &r {
+        // The page hears why, for the first few refusals a second (a flood of garbage
+        // does not fill the socket's buffer with answers).
+        if let Err(e) = &r
+            && self.window.1 <= NOTICES_PER_SECOND
+        {
             let text = serde_json::json!({"kind": "rejected", "reason": e.to_string()});
             let _ = self.ws.write(Message::text(text.to_string()));
         }
