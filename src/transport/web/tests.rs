@@ -372,3 +372,78 @@ fn web_commands_parse_as_the_ros_inputs() {
     );
     assert!(parse_command("").unwrap_err().reason.contains("malformed"));
 }
+
+#[test]
+fn web_pages_that_never_read_never_block_a_step() {
+    let world = world();
+    let sink = WebSink::create(
+        &WebConfig {
+            rate_hz: 240.0,
+            ..config()
+        },
+        &world,
+    )
+    .unwrap();
+    let addr = sink.server().addr();
+    let mut node = Node::new(world, MockClock::default(), NodeOptions::default());
+    node.add_sink(Box::new(sink));
+    // Three pages past their handshake that never read a byte: their sockets fill up.
+    let host = format!("127.0.0.1:{}", addr.port());
+    let stalled: Vec<_> = (0..3)
+        .map(|_| {
+            let (status, _, s) = request(
+                addr,
+                &upgrade_head(addr, &host, Some(&format!("http://{host}"))),
+            );
+            assert!(status.starts_with("HTTP/1.1 101"), "{status}");
+            s
+        })
+        .collect();
+    let start = Instant::now();
+    for _ in 0..300 {
+        node.step();
+        node.poll_inputs();
+    }
+    // Each step copies a frame into the slot and goes on: 300 steps of 27 particles take
+    // milliseconds, not the seconds a blocked write would.
+    assert!(
+        start.elapsed() < Duration::from_secs(20),
+        "{:?}",
+        start.elapsed()
+    );
+    assert_eq!(node.status().steps_taken, 300);
+    // Far more than the sockets hold: 200 frames of 1 MB each, offered to the stalled
+    // pages; each offer replaces the last, none waits.
+    let server = WebServer::start(&config(), &Hello::default()).unwrap();
+    let a = server.addr();
+    let h = format!("127.0.0.1:{}", a.port());
+    let more: Vec<_> = (0..3)
+        .map(|_| request(a, &upgrade_head(a, &h, Some(&format!("http://{h}")))).2)
+        .collect();
+    let start = Instant::now();
+    for _ in 0..200 {
+        server.offer_frame(vec![0u8; 1 << 20]);
+    }
+    assert!(
+        start.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        start.elapsed()
+    );
+    drop(more);
+    // And a page that reads still gets the newest frames.
+    let mut ws = client(addr);
+    node.step();
+    let until = Instant::now() + Duration::from_secs(10);
+    loop {
+        assert!(Instant::now() < until, "no frame for the reading page");
+        if let Message::Binary(b) = ws.read().unwrap() {
+            // The newest at once (the slot's, step 300), then the next.
+            let step = u64::from_le_bytes(b[8..16].try_into().unwrap());
+            assert!(step >= 300, "an old frame: step {step}");
+            if step == 301 {
+                break;
+            }
+        }
+    }
+    drop(stalled);
+}
