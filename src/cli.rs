@@ -203,6 +203,10 @@ pub struct ReplayArgs {
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
     #[arg(long, value_name = "PREFIX")]
     pub iox2_prefix: Option<String>,
+    /// Show the replay in the web view (the controls are off: a recording takes no
+    /// inputs).
+    #[command(flatten)]
+    pub web: WebArgs,
 }
 
 #[derive(Debug, Args)]
@@ -472,6 +476,10 @@ pub struct RenderArgs {
     /// Leave out the basin's edges.
     #[arg(long)]
     pub no_basin: bool,
+    /// particles (shaded spheres) or surface (water: screen-space fluid rendering, as the
+    /// web view's Surface look).
+    #[arg(long, default_value = "particles", value_name = "LOOK")]
+    pub look: fountain::render::Look,
     /// Output: OUT.png (one frame), OUT.gif (an animation) or a folder (numbered PNGs).
     #[arg(long, short, value_name = "OUT")]
     pub output: PathBuf,
@@ -558,4 +566,35 @@ pub struct RunArgs {
     pub record: Option<PathBuf>,
     #[command(flatten)]
     pub record_options: RecordArgs,
+    #[command(flatten)]
+    pub web: WebArgs,
+}
+
+/// The web view's flags, shared by `run` and `replay`.
+#[derive(Debug, Args)]
+pub struct WebArgs {
+    /// Serve the web view (a live 3D view with the controls) at http://ADDR/ (default:
+    /// web.address of the node file, 127.0.0.1:8080; port 0 = any free port). The log
+    /// prints the URL.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    pub web: Option<String>,
+    /// Let --web serve on an address other than loopback (web.allow_remote = true):
+    /// anyone who can reach it can drive the fountain.
+    #[arg(long)]
+    pub web_allow_remote: bool,
+}
+
+impl WebArgs {
+    /// Applies the flags to the node file's `[web]`.
+    pub fn apply(&self, c: &mut fountain::config::node::WebConfig) {
+        if let Some(a) = &self.web {
+            c.enabled = true;
+            if !a.is_empty() {
+                c.address = a.clone();
+            }
+        }
+        if self.web_allow_remote {
+            c.allow_remote = true;
+        }
+    }
 }
