@@ -86,6 +86,11 @@ impl NeighbourBlock {
     pub fn pairs(&self) -> usize {
         self.list.len()
     }
+
+    /// Neighbour entries this block's list has room for without allocating.
+    pub fn capacity(&self) -> usize {
+        self.list.capacity()
+    }
 }
 
 /// Maps positions to cells: x-fastest linear indices on a grid of cubes.

@@ -110,13 +110,22 @@ pub struct PairTerms {
 }
 
 impl PairTerms {
-    /// Room for `pairs` pairs (`t` too when `tensile`); keeps the capacity.
-    pub fn resize(&mut self, pairs: usize, tensile: bool) {
-        self.f.resize(pairs, 0.0);
+    /// Room for `pairs` pairs (`t` too when `tensile`), with capacity for `room ≥ pairs`
+    /// (the block's neighbour list's: the terms then grow only when the list does, so a
+    /// steady state allocates nothing); keeps the capacity.
+    pub fn resize(&mut self, pairs: usize, tensile: bool, room: usize) {
+        let room = room.max(pairs);
+        let fit = |v: &mut Vec<f32>, len: usize| {
+            if v.capacity() < room {
+                v.reserve_exact(room - v.len());
+            }
+            v.resize(len, 0.0);
+        };
+        fit(&mut self.f, pairs);
         for d in &mut self.d {
-            d.resize(pairs, 0.0);
+            fit(d, pairs);
         }
-        self.t.resize(if tensile { pairs } else { 0 }, 0.0);
+        fit(&mut self.t, if tensile { pairs } else { 0 });
     }
 }
 

@@ -421,7 +421,7 @@ impl World {
             .zip(blocks.par_iter().zip(s.pairs.par_iter_mut()))
             .enumerate()
             .for_each(|(b, (((lambda, density), wall_grad), (block, terms)))| {
-                terms.resize(block.pairs(), TENSILE);
+                terms.resize(block.pairs(), TENSILE, block.capacity());
                 for (k, ((lambda, density), wall_grad)) in
                     lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
                 {
