@@ -38,11 +38,16 @@ RSS_SLACK_MB = 16.0
 
 
 def rss_mb(pid):
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise AssertionError(f"no VmRSS for pid {pid}")
+    """The process's resident memory, MB; None once it has exited (a zombie has no
+    VmRSS): the node may finish its steps between the loop's check and this read."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except FileNotFoundError:
+        pass
+    return None
 
 
 def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ros):
@@ -116,7 +121,10 @@ def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ro
             calls = [c for c in calls if not c[1].done()]
             now = time.monotonic()
             if now - last_sample >= 1.0 and density:
-                rss.append((density[-1].step, rss_mb(node.proc.pid)))
+                mb = rss_mb(node.proc.pid)
+                if mb is None:
+                    break
+                rss.append((density[-1].step, mb))
                 last_sample = now
         assert node.proc.poll() is not None, f"the node did not finish {STEPS} steps in time"
     finally:
@@ -132,6 +140,7 @@ def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ro
     steps, rejected = int(m.group(1)), int(m.group(2))
     d = re.search(r"(\d+) samples dropped for full readers", out)
     dropped = int(d.group(1)) if d else None
+    assert rss, "no RSS sample: the node finished within its first second"
     start = [mb for step, mb in rss if step >= STEPS // 10] or [rss[-1][1]]
     half = [mb for step, mb in rss if step >= STEPS // 2] or [rss[-1][1]]
     figures = {
