@@ -189,6 +189,36 @@ struct Splat {
     colour: [f32; 3],
 }
 
+impl Splat {
+    /// Calls `f(k, dx, dy, d2)` for every pixel of the band of `rows` rows from `y0` (of
+    /// width `w`) that the splat covers, row by row: `k` is the pixel's index in the band,
+    /// `(dx, dy)` its offset from the centre in radii, and `d2 = dx² + dy² ≤ 1`.
+    #[inline(always)]
+    fn for_each_covered(
+        &self,
+        y0: usize,
+        rows: usize,
+        w: usize,
+        mut f: impl FnMut(usize, f32, f32, f32),
+    ) {
+        let top = ((self.y - self.r).floor().max(y0 as f32) as usize).max(y0);
+        let bottom = ((self.y + self.r).ceil() as usize).min(y0 + rows);
+        let left = (self.x - self.r).floor().max(0.0) as usize;
+        let right = ((self.x + self.r).ceil() as usize).min(w);
+        let inv_r = 1.0 / self.r;
+        for y in top..bottom {
+            let dy = (y as f32 + 0.5 - self.y) * inv_r;
+            for x in left..right {
+                let dx = (x as f32 + 0.5 - self.x) * inv_r;
+                let d2 = dx * dx + dy * dy;
+                if d2 <= 1.0 {
+                    f((y - y0) * w + x, dx, dy, d2);
+                }
+            }
+        }
+    }
+}
+
 /// Renders frames of particles. Keeps its scratch buffers from one frame to the next.
 ///
 /// The output is a pure function of the options and the particles: the image is cut into
@@ -268,36 +298,22 @@ impl Renderer {
                 let rows = depth.len() / w;
                 for &i in &bins[band] {
                     let s = &splats[i as usize];
-                    let top = ((s.y - s.r).floor().max(y0 as f32) as usize).max(y0);
-                    let bottom = ((s.y + s.r).ceil() as usize).min(y0 + rows);
-                    let left = (s.x - s.r).floor().max(0.0) as usize;
-                    let right = ((s.x + s.r).ceil() as usize).min(w);
-                    let inv_r = 1.0 / s.r;
-                    for y in top..bottom {
-                        let dy = (y as f32 + 0.5 - s.y) * inv_r;
-                        for x in left..right {
-                            let dx = (x as f32 + 0.5 - s.x) * inv_r;
-                            let d2 = dx * dx + dy * dy;
-                            if d2 > 1.0 {
-                                continue;
-                            }
-                            let nz = (1.0 - d2).sqrt();
-                            let z = s.z - world_r * nz;
-                            let k = (y - y0) * w + x;
-                            if z >= depth[k] {
-                                continue;
-                            }
-                            depth[k] = z;
-                            let n = Vec3::new(dx, -dy, nz);
-                            let diffuse = n.dot(light).max(0.0);
-                            let spec = n.dot(half).max(0.0).powi(24) * 90.0;
-                            let shade = 0.3 + 0.7 * diffuse;
-                            for c in 0..3 {
-                                pixels[3 * k + c] =
-                                    (s.colour[c] * shade + spec).round().clamp(0.0, 255.0) as u8;
-                            }
+                    s.for_each_covered(y0, rows, w, |k, dx, dy, d2| {
+                        let nz = (1.0 - d2).sqrt();
+                        let z = s.z - world_r * nz;
+                        if z >= depth[k] {
+                            return;
                         }
-                    }
+                        depth[k] = z;
+                        let n = Vec3::new(dx, -dy, nz);
+                        let diffuse = n.dot(light).max(0.0);
+                        let spec = n.dot(half).max(0.0).powi(24) * 90.0;
+                        let shade = 0.3 + 0.7 * diffuse;
+                        for c in 0..3 {
+                            pixels[3 * k + c] =
+                                (s.colour[c] * shade + spec).round().clamp(0.0, 255.0) as u8;
+                        }
+                    });
                 }
             });
         if self.options.look == Look::Surface {
@@ -329,21 +345,9 @@ impl Renderer {
                 let rows = thick.len() / w;
                 for &i in &bins[band] {
                     let s = &splats[i as usize];
-                    let top = ((s.y - s.r).floor().max(y0 as f32) as usize).max(y0);
-                    let bottom = ((s.y + s.r).ceil() as usize).min(y0 + rows);
-                    let left = (s.x - s.r).floor().max(0.0) as usize;
-                    let right = ((s.x + s.r).ceil() as usize).min(w);
-                    let inv_r = 1.0 / s.r;
-                    for y in top..bottom {
-                        let dy = (y as f32 + 0.5 - s.y) * inv_r;
-                        for x in left..right {
-                            let dx = (x as f32 + 0.5 - s.x) * inv_r;
-                            let d2 = dx * dx + dy * dy;
-                            if d2 <= 1.0 {
-                                thick[(y - y0) * w + x] += 2.0 * world_r * (1.0 - d2).sqrt();
-                            }
-                        }
-                    }
+                    s.for_each_covered(y0, rows, w, |k, _, _, d2| {
+                        thick[k] += 2.0 * world_r * (1.0 - d2).sqrt();
+                    });
                 }
             });
         // The filter spans about two particles on the image (their mean radius, in id
