@@ -68,6 +68,8 @@ pub struct RealtimeRun {
     pub stages: StageTimes,
     /// Wall time each sink took (publishing and polling), by name, summed.
     pub sinks: Vec<(&'static str, Duration)>,
+    /// Frames and bytes a reader of the web view received (`--web-client`).
+    pub web: Option<(u64, u64)>,
     /// Resident memory of the process before the scene was built, once the world was
     /// built (before its first step) and after the run, bytes.
     pub rss: [u64; 3],
@@ -111,6 +113,14 @@ impl RealtimeRun {
                 .join(", ")
         };
         let per = |b: u64| b.saturating_sub(self.rss[0]) as f64 / self.particles.max(1) as f64;
+        let sinks = match self.web {
+            Some((frames, bytes)) => format!(
+                "{sinks}; a web client received {:.1} frames/s ({:.1} MB/s)",
+                frames as f64 / wall,
+                bytes as f64 / wall / 1e6
+            ),
+            None => sinks,
+        };
         format!(
             "| {} | {} | {} | {:.2} | {:.1} | {:.0} % ({:.0} / {:.0} / {:.0} / {:.0}) | {} | {:.0} B / {:.0} B |",
             self.scene,
@@ -251,4 +261,101 @@ pub fn realtime(
         .collect();
     run.rss = [rss[0], rss[1], resident_bytes()];
     Ok(run)
+}
+
+/// A reader of the web view's WebSocket, as a page that draws nothing: it counts the
+/// frames the server delivers (`fountain bench realtime --web-client`).
+pub struct WebClient {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<(u64, u64)>>>,
+}
+
+impl WebClient {
+    /// Connects to the web view at `addr` from its own page's origin and starts reading.
+    pub fn connect(addr: std::net::SocketAddr) -> std::io::Result<Self> {
+        use std::io::{Read, Write};
+        let mut s = std::net::TcpStream::connect(addr)?;
+        s.set_read_timeout(Some(Duration::from_millis(200)))?;
+        let host = format!("127.0.0.1:{}", addr.port());
+        write!(
+            s,
+            "GET /ws HTTP/1.1\r\nHost: {host}\r\nOrigin: http://{host}\r\nUpgrade: websocket\r\n\
+             Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+             Sec-WebSocket-Version: 13\r\n\r\n"
+        )?;
+        let mut head = Vec::new();
+        let mut byte = [0u8; 1];
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !head.ends_with(b"\r\n\r\n") {
+            match s.read(&mut byte) {
+                Ok(1) => head.push(byte[0]),
+                Ok(_) => return Err(std::io::Error::other("the web view closed the handshake")),
+                Err(e) if Instant::now() < deadline && is_timeout(&e) => {}
+                Err(e) => return Err(e),
+            }
+            if head.len() > 8192 {
+                return Err(std::io::Error::other("the web view's answer is too long"));
+            }
+        }
+        if !head.starts_with(b"HTTP/1.1 101") {
+            let line = String::from_utf8_lossy(&head)
+                .lines()
+                .next()
+                .unwrap_or("")
+                .to_string();
+            return Err(std::io::Error::other(format!(
+                "the web view refused: {line}"
+            )));
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut ws = tungstenite::WebSocket::from_raw_socket(
+                s,
+                tungstenite::protocol::Role::Client,
+                None,
+            );
+            let (mut frames, mut bytes) = (0u64, 0u64);
+            while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                match ws.read() {
+                    Ok(tungstenite::Message::Binary(b)) => {
+                        frames += 1;
+                        bytes += b.len() as u64;
+                    }
+                    Ok(tungstenite::Message::Close(_)) => break,
+                    Ok(_) => {}
+                    Err(tungstenite::Error::Io(e)) if is_timeout(&e) => {}
+                    // The node stopped and its server said goodbye.
+                    Err(
+                        tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed,
+                    ) => {
+                        break;
+                    }
+                    Err(e) => return Err(std::io::Error::other(e.to_string())),
+                }
+            }
+            Ok((frames, bytes))
+        });
+        Ok(Self {
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Stops reading; returns the frames and bytes received.
+    pub fn finish(mut self) -> std::io::Result<(u64, u64)> {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread
+            .take()
+            .expect("joined once")
+            .join()
+            .map_err(|_| std::io::Error::other("the web client's thread panicked"))?
+    }
+}
+
+fn is_timeout(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    )
 }

@@ -315,6 +315,10 @@ pub struct BenchRealtimeArgs {
     /// Leave iceoryx2 off.
     #[arg(long)]
     pub no_iox2: bool,
+    /// Also serve the web view (on 127.0.0.1, a free port) with one reader attached that
+    /// counts the frames it receives, as a page that draws nothing.
+    #[arg(long)]
+    pub web_client: bool,
     /// Worker threads (default: one per core).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: Option<u32>,

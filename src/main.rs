@@ -847,15 +847,24 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
     config.ros2.namespace = "/fountain_bench".into();
     config.iox2.enabled = !args.no_iox2;
     config.iox2.prefix = format!("fountain_bench_{}", std::process::id());
+    if args.web_client {
+        config.web.enabled = true;
+        config.web.address = "127.0.0.1:0".into();
+    }
     config
         .validate(std::path::Path::new("(bench realtime)"))
         .context("invalid node settings")?;
     let mut table = format!(
-        "The node's loop as fast as possible on {} worker threads, {} s simulated per scene, ROS 2 {}, iceoryx2 {}, points at 30 Hz.\n\n{}\n",
+        "The node's loop as fast as possible on {} worker threads, {} s simulated per scene, ROS 2 {}, iceoryx2 {}, points at 30 Hz{}.\n\n{}\n",
         rayon::current_num_threads(),
         args.seconds,
         if args.no_ros2 { "off" } else { "on" },
         if args.no_iox2 { "off" } else { "on" },
+        if args.web_client {
+            ", the web view serving one reader"
+        } else {
+            ""
+        },
         RealtimeRun::HEADER
     );
     for scene in &args.scenes {
@@ -885,10 +894,23 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
                     .context("cannot start the iceoryx2 adapter")?,
             ));
         }
-        let run = realtime(world, sinks, args.seconds, rss).map_err(|errors| {
+        let mut client = None;
+        if config.web.enabled {
+            let web = fountain::transport::web::WebSink::create(&config.web, &world)
+                .context("cannot start the web view")?;
+            client = Some(
+                fountain::bench::WebClient::connect(web.server().addr())
+                    .context("cannot attach a reader to the web view")?,
+            );
+            sinks.push(Box::new(web));
+        }
+        let mut run = realtime(world, sinks, args.seconds, rss).map_err(|errors| {
             let all: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
             anyhow::anyhow!("a sink failed: {}", all.join("; "))
         })?;
+        if let Some(client) = client {
+            run.web = Some(client.finish().context("the web view's reader")?);
+        }
         table += &run.row();
         table.push('\n');
     }

@@ -238,3 +238,48 @@ fn realtime_reports_the_node_loop_with_both_transports_publishing() {
     }
     assert!(!cells[6].contains("(0.00 ms)"), "{row}");
 }
+
+#[test]
+fn realtime_with_a_web_client_counts_the_frames_the_page_would_get() {
+    let out = tmp("realtime-web");
+    let (ok, stdout, stderr) = fountain(
+        &[
+            "bench",
+            "realtime",
+            "--scene",
+            "config/small.toml",
+            "--seconds",
+            "1",
+            "--no-ros2",
+            "--no-iox2",
+            "--web-client",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        LIMIT,
+    );
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("the web view serving one reader"),
+        "{stdout}"
+    );
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("| small |"))
+        .unwrap_or_else(|| panic!("no row: {stdout}"));
+    let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+    let rtf: f64 = cells[3].parse().unwrap();
+    // "a web client received F frames/s": the web view sends at 30 simulated Hz, so at
+    // most 30 × the real-time factor, and the reader got some of them.
+    let f: f64 = cells[6]
+        .split("a web client received ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no web client figure: {row}"));
+    assert!(f > 0.0, "{row}");
+    assert!(
+        f <= 30.0 * rtf * 1.1 + 1.0,
+        "more than the node made: {row}"
+    );
+}
