@@ -99,8 +99,11 @@ async function open(b, url, frames = 3) {
 
 const diag = (page) => page.evaluate(() => window.fountain.diag);
 
-/** Waits until `pred(diag)` holds, polling the page's own diagnostics stream. */
-async function until(page, pred, what, ms = 20000) {
+/** Waits until `pred(diag)` holds, polling the page's own diagnostics stream. A headless
+ * chromium drawing in software on a 2-core machine beside the node answers a control a
+ * few seconds late, and up to 25 s late has been seen (the input reaching the node that
+ * late, in its log), so the wait is generous: a lost input still fails. */
+async function until(page, pred, what, ms = 60000) {
   const end = Date.now() + ms;
   let d;
   while (Date.now() < end) {
