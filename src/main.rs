@@ -181,6 +181,17 @@ fn thread_pool(threads: Option<u32>) -> Result<rayon::ThreadPool> {
     b.build().context("cannot start the worker threads")
 }
 
+/// The global pool, for the node's loop (`run`, `bench realtime`): its sinks need not be
+/// Send, so the loop runs on this thread and the solver on the pool's workers.
+fn global_pool(threads: Option<u32>) -> Result<()> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        pool = pool.num_threads(t as usize);
+    }
+    pool.build_global()
+        .context("cannot start the worker threads")
+}
+
 fn load_world(args: &WorldArgs) -> Result<World> {
     load_world_at(args, None)
 }
@@ -278,13 +289,7 @@ fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
         .validate(std::path::Path::new("(command line)"))
         .context("invalid node settings")?;
     let start_params = ros.parameters(&fqn).context("invalid --ros-args")?;
-    // The global pool: the node's sinks need not be Send, so the loop runs on this thread.
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.world.threads {
-        pool = pool.num_threads(t as usize);
-    }
-    pool.build_global()
-        .context("cannot start the worker threads")?;
+    global_pool(args.world.threads)?;
     let world = load_world(&args.world)?;
     // Start values of the parameters pass the live parameter services' checks, or the
     // node does not start.
@@ -832,13 +837,7 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
     use fountain::node::Sink;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    // The global pool, as `run`'s: the sinks need not be Send, so the loop runs here.
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.threads {
-        pool = pool.num_threads(t as usize);
-    }
-    pool.build_global()
-        .context("cannot start the worker threads")?;
+    global_pool(args.threads)?;
     // The node's defaults (DDS on 127.0.0.1), points at 30 Hz, and names of its own so
     // that a node running beside it is not disturbed.
     let mut config = fountain::config::NodeConfig::default();
@@ -895,9 +894,7 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
             ));
         }
         let mut client = None;
-        if config.web.enabled {
-            let web = fountain::transport::web::WebSink::create(&config.web, &world)
-                .context("cannot start the web view")?;
+        if let Some(web) = web_sink(&config, &world)? {
             client = Some(
                 fountain::bench::WebClient::connect(web.server().addr())
                     .context("cannot attach a reader to the web view")?,

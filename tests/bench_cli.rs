@@ -194,36 +194,37 @@ fn bad_bench_flags_get_a_clear_error() {
     }
 }
 
-#[test]
-fn realtime_reports_the_node_loop_with_both_transports_publishing() {
-    let out = tmp("realtime");
-    let (ok, stdout, stderr) = fountain(
-        &[
-            "bench",
-            "realtime",
-            "--scene",
-            "config/small.toml",
-            "--seconds",
-            "0.5",
-            "--threads",
-            "1",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        LIMIT,
-    );
+/// Runs `bench realtime` on `config/small.toml` with `extra` flags; returns stdout and the
+/// scene's row, split into its cells.
+fn realtime_row(name: &str, extra: &[&str]) -> (String, Vec<String>) {
+    let out = tmp(name);
+    let mut args = vec!["bench", "realtime", "--scene", "config/small.toml"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    let (ok, stdout, stderr) = fountain(&args, LIMIT);
     assert!(ok, "{stderr}");
     let table = std::fs::read_to_string(out.join("realtime.md")).unwrap();
     assert!(stdout.contains(&table), "stdout is the table: {stdout}");
-    assert!(
-        table.contains("ROS 2 on, iceoryx2 on, points at 30 Hz"),
-        "{table}"
-    );
     let row = table
         .lines()
         .find(|l| l.starts_with("| small |"))
         .unwrap_or_else(|| panic!("no row for the scene: {table}"));
-    let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+    let cells = row
+        .trim_matches('|')
+        .split('|')
+        .map(|c| c.trim().to_string())
+        .collect();
+    (stdout, cells)
+}
+
+#[test]
+fn realtime_reports_the_node_loop_with_both_transports_publishing() {
+    let (table, cells) = realtime_row("realtime", &["--seconds", "0.5", "--threads", "1"]);
+    assert!(
+        table.contains("ROS 2 on, iceoryx2 on, points at 30 Hz"),
+        "{table}"
+    );
+    let row = cells.join(" | ");
     assert_eq!(cells.len(), 8, "{row}");
     // 0.5 s at 60 Hz.
     assert_eq!(cells[2], "30", "{row}");
@@ -241,33 +242,15 @@ fn realtime_reports_the_node_loop_with_both_transports_publishing() {
 
 #[test]
 fn realtime_with_a_web_client_counts_the_frames_the_page_would_get() {
-    let out = tmp("realtime-web");
-    let (ok, stdout, stderr) = fountain(
-        &[
-            "bench",
-            "realtime",
-            "--scene",
-            "config/small.toml",
-            "--seconds",
-            "1",
-            "--no-ros2",
-            "--no-iox2",
-            "--web-client",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        LIMIT,
+    let (stdout, cells) = realtime_row(
+        "realtime-web",
+        &["--seconds", "1", "--no-ros2", "--no-iox2", "--web-client"],
     );
-    assert!(ok, "{stderr}");
     assert!(
         stdout.contains("the web view serving one reader"),
         "{stdout}"
     );
-    let row = stdout
-        .lines()
-        .find(|l| l.starts_with("| small |"))
-        .unwrap_or_else(|| panic!("no row: {stdout}"));
-    let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+    let row = cells.join(" | ");
     let rtf: f64 = cells[3].parse().unwrap();
     // "a web client received F frames/s": the web view sends at 30 simulated Hz, so at
     // most 30 × the real-time factor, and the reader got some of them.
