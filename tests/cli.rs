@@ -290,36 +290,15 @@ fn a_governed_simulation_re_simulates_bit_for_bit() {
 #[test]
 fn web_refuses_a_remote_address_without_the_flag_and_a_bad_address() {
     let small = "config/fountain_small.toml";
-    let out = fountain(&[
-        "run",
-        "--scene",
-        small,
-        "--steps",
-        "1",
-        "--web",
-        "0.0.0.0:0",
-    ]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("web.address") && err.contains("--web-allow-remote"),
-        "{err}"
-    );
-    let out = fountain(&[
-        "run",
-        "--scene",
-        small,
-        "--steps",
-        "1",
-        "--web",
-        "localhost",
-    ]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("web.address") && err.contains("IP:PORT"),
-        "{err}"
-    );
+    for (address, why) in [
+        ("0.0.0.0:0", "--web-allow-remote"),
+        ("localhost", "IP:PORT"),
+    ] {
+        let out = fountain(&["run", "--scene", small, "--steps", "1", "--web", address]);
+        assert!(!out.status.success(), "--web {address} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("web.address") && err.contains(why), "{err}");
+    }
     let out = fountain(&["replay", "nothing.mcap", "--web", "10.0.0.1:80"]);
     assert!(!out.status.success());
 }
