@@ -724,4 +724,4 @@ impl<C: NodeClock> Node<C> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -7,7 +7,9 @@ use super::*;
 use crate::sim::SceneParams;
 use crate::sim::params::Block;
 
-fn world() -> World {
+/// A 0.3 m block with the faucet at its corner, in a 1 m box: the smallest fountain (the
+/// web view's tests use it too).
+pub(crate) fn world() -> World {
     let mut scene = SceneParams::default();
     scene.basin.max = [1.0, 1.0, 1.0];
     scene.fluid.blocks.push(Block {

@@ -9,8 +9,8 @@ use tungstenite::protocol::Role;
 use tungstenite::{Message, WebSocket};
 
 use super::*;
+use crate::node::tests::world;
 use crate::node::{MockClock, Node, NodeOptions};
-use crate::sim::params::Block;
 
 fn config() -> WebConfig {
     WebConfig {
@@ -18,18 +18,6 @@ fn config() -> WebConfig {
         address: "127.0.0.1:0".into(),
         ..Default::default()
     }
-}
-
-fn world() -> World {
-    let mut scene = SceneParams::default();
-    scene.basin.max = [1.0, 1.0, 1.0];
-    scene.fluid.blocks.push(Block {
-        min: [0.0; 3],
-        max: [0.3, 0.3, 0.3],
-    });
-    scene.fountain.enabled = true;
-    scene.fountain.center = Some([0.15, 0.15]);
-    World::new(scene).unwrap()
 }
 
 /// Sends a request head and returns the status line and the whole answer.
