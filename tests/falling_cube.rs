@@ -53,9 +53,9 @@ fn a_falling_block_settles_at_rest_density_and_stays_in_the_box() {
     let rel = |d: &fountain::sim::StepDiagnostics| d.mean_density / rho0;
     // In free fall, until just before the impact (~0.4 s): the block keeps the density
     // it started with (its surface particles have fewer neighbours, so the mean sits
-    // 7 % below ρ0), neither swelling nor pulled together.
+    // 4 % below ρ0), neither swelling nor pulled together.
     let start = initial_mean / rho0;
-    assert!((0.9..0.95).contains(&start), "initial ρ/ρ0 = {start}");
+    assert!((0.9..0.97).contains(&start), "initial ρ/ρ0 = {start}");
     for d in &history[..20] {
         assert!(
             (rel(d) - start).abs() < 0.002,

@@ -289,7 +289,11 @@ fn twice_the_rest_density_expands_without_exploding() {
     ];
     let world = World::new(s.clone()).unwrap();
     let start = world.diagnostics();
-    assert!(start.max_density > 1.9 * start.rest_density, "{start:?}");
+    // Twice the particles in the volume; the spiky estimate reads less than twice ρ0,
+    // since a particle's own share of it (about 60 % at h = 2·spacing) does not double.
+    let packed = world.len() as f32 * s.fluid.spacing.powi(3) / (0.6f32 * 0.6 * 0.6);
+    assert!(packed > 1.9, "{packed} times the water the volume holds");
+    assert!(start.max_density > 1.7 * start.rest_density, "{start:?}");
     let bound = free_fall_bound(&s) + correction_bound(&s);
     run(s, 30, bound, start.max_error, "twice the rest density");
 }

@@ -66,8 +66,8 @@ impl Basin {
 /// idea of Koschier & Bender 2017's density maps, exact and O(1) for planes): for one
 /// plane at distance `d`, `Φ(d) = 2π ∫_d^h W(r) r (r − d) dr`, a polynomial; where two
 /// or three planes meet (edges, corners) the region is their union, by inclusion and
-/// exclusion with tabulated quarter- and octant-space integrals. Density uses poly6 and
-/// the gradient the spiky kernel, as the fluid sums do. Both are scaled by `ψ`, chosen
+/// exclusion with tabulated quarter- and octant-space integrals. Density and gradient use
+/// the spiky kernel, as the fluid sums do, so the gradient is the density's own. Both are scaled by `ψ`, chosen
 /// so that the first layer of the initial lattice (half a spacing from a plane) is
 /// exactly at rest density, as Akinci et al. 2012 scale their boundary particles.
 #[derive(Clone, Copy, Debug)]
@@ -154,7 +154,7 @@ impl Walls {
         let mut b = 0.0f32;
         for a in 0..3 {
             for &(q, _) in active(a) {
-                b += plane_poly6(q);
+                b += plane_density(q);
                 for &(q1, _) in active((a + 1) % 3) {
                     b -= t.edge_w.at2(q, q1);
                 }
@@ -192,19 +192,18 @@ impl Walls {
     }
 }
 
-/// `Φ(q)`: the normalised poly6 kernel's integral over the half-space beyond a plane at
+/// `Φ(q)`: the normalised spiky kernel's integral over the half-space beyond a plane at
 /// distance `q·h` (`½` on the plane, `0` from `q = 1`).
 #[inline(always)]
-pub fn plane_poly6(q: f32) -> f32 {
+pub fn plane_density(q: f32) -> f32 {
     if q >= 1.0 {
         return 0.0;
     }
-    // 2π ∫_q^1 W(r) r (r − q) dr with W = 315/(64π) (1 − r²)³, expanded.
-    let q2 = q * q;
-    0.5 + q
-        * (-315.0 / 256.0
-            + q2 * (105.0 / 64.0
-                + q2 * (-189.0 / 128.0 + q2 * (45.0 / 64.0 + q2 * (-35.0 / 256.0)))))
+    // 2π ∫_q^1 W_s(r) r (r − q) dr with W_s = 15/π (1 − r)³, i.e. ∫_q^1 G(t) dt with
+    // G = 1.5 u⁴ (5 − 4u) in u = 1 − t: no cancellation as q → 1.
+    let u = 1.0 - q;
+    let u2 = u * u;
+    u2 * u2 * u * (1.5 - u)
 }
 
 /// `G(q)`: the normalised spiky kernel's integral over the plane at distance `q·h`,
@@ -227,7 +226,11 @@ pub fn wall_weight(spacing_over_h: f32) -> f32 {
     let reach = (1.0 / s).ceil() as i32;
     let w = |x: i32, y: i32, z: f64| {
         let r2 = ((x * x + y * y) as f64) * s * s + z * z;
-        if r2 < 1.0 { (1.0 - r2).powi(3) } else { 0.0 }
+        if r2 < 1.0 {
+            (1.0 - r2.sqrt()).powi(3)
+        } else {
+            0.0
+        }
     };
     let (mut full, mut half) = (0.0f64, 0.0f64);
     for x in -reach..=reach {
@@ -242,7 +245,7 @@ pub fn wall_weight(spacing_over_h: f32) -> f32 {
         }
     }
     let missing = 1.0 - half / full;
-    let phi = plane_poly6((0.5 * s) as f32) as f64;
+    let phi = plane_density((0.5 * s) as f32) as f64;
     (missing / phi) as f32
 }
 
@@ -296,12 +299,12 @@ impl Table {
 /// once per process by midpoint quadrature (a pure function: the same on every run).
 #[derive(Debug)]
 struct WallTables {
-    /// `E(q1, q2)`: poly6 over `{y1 > q1, y2 > q2}`.
+    /// `E(q1, q2)`: spiky over `{y1 > q1, y2 > q2}`.
     edge_w: Table,
     /// `g2(q1, q2) = ∫_{y2 > q2} ∫ W_s(q1, y2, y3) dy3 dy2`: the overlap's part of
     /// `−∂E_s/∂q1`.
     edge_g: Table,
-    /// `C(q1, q2, q3)`: poly6 over `{y1 > q1, y2 > q2, y3 > q3}`.
+    /// `C(q1, q2, q3)`: spiky over `{y1 > q1, y2 > q2, y3 > q3}`.
     corner_w: Table,
     /// `g3(q1, q2, q3) = ∫_{y2 > q2, y3 > q3} W_s(q1, y2, y3)`.
     corner_g: Table,
@@ -316,13 +319,6 @@ impl WallTables {
     fn compute() -> Self {
         use std::f64::consts::PI;
         let m = Table::M;
-        let poly6 = |r2: f64| {
-            if r2 < 1.0 {
-                315.0 / (64.0 * PI) * (1.0 - r2).powi(3)
-            } else {
-                0.0
-            }
-        };
         let spiky = |r2: f64| {
             if r2 < 1.0 {
                 15.0 / PI * (1.0 - r2.sqrt()).powi(3)
@@ -330,7 +326,7 @@ impl WallTables {
                 0.0
             }
         };
-        // Octant sums of poly6 over cells of 1/(N·sub), suffix-summed on all three axes.
+        // Octant sums of spiky over cells of 1/(N·sub), suffix-summed on all three axes.
         let sub = 2;
         let n = TABLE_N * sub;
         let dx = 1.0 / n as f64;
@@ -340,7 +336,7 @@ impl WallTables {
         for i in (0..n).rev() {
             for j in (0..n).rev() {
                 for k in (0..n).rev() {
-                    let v = poly6(mid(i).powi(2) + mid(j).powi(2) + mid(k).powi(2)) * dx * dx * dx;
+                    let v = spiky(mid(i).powi(2) + mid(j).powi(2) + mid(k).powi(2)) * dx * dx * dx;
                     s[idx(i, j, k)] =
                         v + s[idx(i + 1, j, k)] + s[idx(i, j + 1, k)] + s[idx(i, j, k + 1)]
                             - s[idx(i + 1, j + 1, k)]
@@ -405,17 +401,17 @@ mod tests {
 
     #[test]
     fn a_plane_holds_half_the_kernel_and_nothing_beyond_its_reach() {
-        assert!(close(plane_poly6(0.0), 0.5, 1e-6));
+        assert!(close(plane_density(0.0), 0.5, 1e-6));
         assert!(close(plane_spiky(0.0), 1.5, 1e-6));
-        assert!(close(plane_poly6(1.0), 0.0, 1e-6));
+        assert!(close(plane_density(1.0), 0.0, 1e-6));
         assert!(close(plane_spiky(1.0), 0.0, 1e-6));
         // Just inside the reach the polynomials are continuous with the zero beyond it.
-        assert!(plane_poly6(0.999) < 1e-6 && plane_spiky(0.999) < 1e-4);
+        assert!(plane_density(0.999) < 1e-6 && plane_spiky(0.999) < 1e-4);
         // Both fall monotonically from the plane.
         let mut last = (f32::INFINITY, f32::INFINITY);
         for k in 0..=100 {
             let q = k as f32 / 100.0;
-            let now = (plane_poly6(q), plane_spiky(q));
+            let now = (plane_density(q), plane_spiky(q));
             assert!(now.0 <= last.0 + 1e-7 && now.1 <= last.1 + 1e-7, "q {q}");
             last = now;
         }
@@ -423,13 +419,15 @@ mod tests {
 
     #[test]
     fn the_plane_integral_falls_by_the_kernel_integrated_over_the_plane() {
-        // −dΦ/dq is the poly6 kernel's integral over the plane, 2π ∫_q^1 W r dr.
+        // −dΦ/dq is the kernel's integral over the plane, 2π ∫_q^1 W r dr: the walls'
+        // gradient is their density's own.
         for k in 1..20 {
             let q = k as f32 / 20.0;
             let e = 1e-3;
-            let slope = (plane_poly6(q - e) - plane_poly6(q + e)) / (2.0 * e);
-            let exact = 315.0 / 64.0 * 2.0 * (1.0 - q * q).powi(4) / 8.0;
+            let slope = (plane_density(q - e) - plane_density(q + e)) / (2.0 * e);
+            let exact = 15.0 * 2.0 * (1.0 - q).powi(4) * (1.0 + 4.0 * q) / 20.0;
             assert!(close(slope, exact, 2e-3), "q {q}: {slope} vs {exact}");
+            assert!(close(slope, plane_spiky(q), 2e-3), "q {q}: {slope} vs G");
         }
     }
 
@@ -440,11 +438,11 @@ mod tests {
         for k in 0..=10 {
             let q = k as f32 / 10.0;
             assert!(
-                close(t.edge_w.at2(q, 0.0), 0.5 * plane_poly6(q), 2e-3),
+                close(t.edge_w.at2(q, 0.0), 0.5 * plane_density(q), 2e-3),
                 "E {q}"
             );
             assert!(
-                close(t.corner_w.at3(q, 0.0, 0.0), 0.25 * plane_poly6(q), 2e-3),
+                close(t.corner_w.at3(q, 0.0, 0.0), 0.25 * plane_density(q), 2e-3),
                 "C {q}"
             );
             assert!(
@@ -472,7 +470,7 @@ mod tests {
         let walls = Walls::new(&basin, h, s);
         let p =
             |i: [i32; 3]| Vec3A::new(i[0] as f32 + 0.5, i[1] as f32 + 0.5, i[2] as f32 + 0.5) * s;
-        let w = |r2: f32| if r2 < 1.0 { (1.0 - r2).powi(3) } else { 0.0 };
+        let w = |r2: f32| if r2 < 1.0 { (1.0 - r2.sqrt()).powi(3) } else { 0.0 };
         // The interior's lattice sum is ρ0 (the solver's mass correction).
         let reach = (1.0 / s).ceil() as i32;
         let mut interior = 0.0;
@@ -535,8 +533,8 @@ mod tests {
                 && near_top_corner.grad.z > 0.0
         );
         // In a corner the union is less than the sum of the planes, and more than any one.
-        let one = plane_poly6(0.2).max(plane_poly6(0.1));
-        let sum = plane_poly6(0.2) * 2.0 + plane_poly6(0.1);
+        let one = plane_density(0.2).max(plane_density(0.1));
+        let sum = plane_density(0.2) * 2.0 + plane_density(0.1);
         let b = near_top_corner.density / walls.weight();
         assert!(b > one && b < sum, "{one} < {b} < {sum}");
         assert!(!walls.near(Vec3A::splat(2.0)));
@@ -554,7 +552,7 @@ mod tests {
         let mid = walls.sample(Vec3A::new(2.0, 2.0, 0.25));
         assert!(close(
             mid.density / walls.weight(),
-            2.0 * plane_poly6(0.25),
+            2.0 * plane_density(0.25),
             1e-6
         ));
         // Symmetric: the two planes' pushes cancel.

@@ -120,13 +120,14 @@ impl Derived {
 }
 
 /// `ρ0 s³ / (m Σ W)` over a lattice: the factor that puts a particle inside a block of
-/// the initial lattice exactly at rest density. Without it the lattice starts about 1 %
-/// compressed (poly6 at `h = 2s` over-counts), and with the compression-only constraint
-/// nothing pulls back the expansion that follows.
+/// the initial lattice exactly at rest density. Without it the lattice would not start at
+/// rest density (a kernel sum over a lattice at `h = 2s` is not exactly `1/s³`: poly6
+/// over-counts by about 1 %), and with the compression-only constraint nothing pulls
+/// back an expansion.
 fn lattice_mass_correction(k: &Kernels, spacing: f32) -> f32 {
     let sum = lattice_sum(k, spacing, |[x, y, z]| {
         let r2 = ((x * x + y * y + z * z) as f32) * spacing * spacing;
-        k.poly6(r2) as f64
+        k.spiky(r2) as f64
     });
     (1.0 / (sum * (spacing as f64).powi(3))) as f32
 }

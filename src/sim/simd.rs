@@ -33,11 +33,12 @@ impl Path {
     }
 }
 
-/// The sums behind λ for one particle: `Σ (h² − r²)³` over neighbours within `h`, and
-/// the spiky gradient pieces `Σ (h − r)²/r · r` and `Σ (h − r)⁴` (constants factored out).
+/// The sums behind λ for one particle: the spiky density `Σ (h − r)³` over neighbours
+/// within `h`, and its gradient's pieces `Σ (h − r)²/r · r` and `Σ (h − r)⁴` (constants
+/// factored out).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LambdaSums {
-    /// `Σ (h² − r²)³`, self excluded.
+    /// `Σ (h − r)³`, self excluded (a neighbour on the same point counts `h³`).
     pub w: f32,
     /// `Σ (h − r)²/r · (x_i − x_j)`.
     pub grad: Vec3A,
@@ -55,11 +56,10 @@ pub fn lambda_sums(pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> La
         let (dx, dy, dz) = (xi.x - xj.x, xi.y - xj.y, xi.z - xj.z);
         let r2 = dx * dx + dy * dy + dz * dz;
         if r2 < h2 {
-            let q = h2 - r2;
-            w += q * q * q;
+            let r = r2.sqrt();
+            let hr = h - r;
+            w += hr * hr * hr;
             if r2 > 0.0 {
-                let r = r2.sqrt();
-                let hr = h - r;
                 let f = hr * hr / r;
                 gx += f * dx;
                 gy += f * dy;
@@ -314,14 +314,24 @@ pub(crate) mod avx512 {
         #[inline]
         #[target_feature(enable = "avx512f")]
         pub fn spiky(&self, live: __mmask16, d: &Delta) -> (__m512, __m512) {
+            let (f, hr2, _) = self.spiky_density(live, d);
+            (f, hr2)
+        }
+
+        /// [`Self::spiky`] and the spiky density's `(h − r)³` where `r < h` (a
+        /// neighbour on the same point counts `h³`), else 0, from one square root.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub fn spiky_density(&self, live: __mmask16, d: &Delta) -> (__m512, __m512, __m512) {
             let zero = _mm512_setzero_ps();
-            let apart = live
-                & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d.r2, self.h2)
-                & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(d.r2, zero);
+            let inside = live & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d.r2, self.h2);
+            let apart = inside & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(d.r2, zero);
             let r = _mm512_sqrt_ps(d.r2);
             let hr = _mm512_sub_ps(self.h, r);
-            let hr2 = _mm512_maskz_mul_ps(apart, hr, hr);
-            (_mm512_maskz_div_ps(apart, hr2, r), hr2)
+            let hr2_in = _mm512_maskz_mul_ps(inside, hr, hr);
+            let w = _mm512_mul_ps(hr2_in, hr);
+            let hr2 = _mm512_maskz_mov_ps(apart, hr2_in);
+            (_mm512_maskz_div_ps(apart, hr2, r), hr2, w)
         }
     }
 
@@ -350,8 +360,8 @@ pub(crate) mod avx512 {
         for (n, chunk) in nbrs.chunks(16).enumerate() {
             // SAFETY: the function's contract.
             let (live, _, d) = unsafe { l.load(pos, chunk) };
-            w = _mm512_add_ps(w, l.poly6(live, &d));
-            let (f, hr2) = l.spiky(live, &d);
+            let (f, hr2, wd) = l.spiky_density(live, &d);
+            w = _mm512_add_ps(w, wd);
             gx = _mm512_fmadd_ps(f, d.x, gx);
             gy = _mm512_fmadd_ps(f, d.y, gy);
             gz = _mm512_fmadd_ps(f, d.z, gz);

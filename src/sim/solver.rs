@@ -281,6 +281,14 @@ impl World {
     /// `s_corr` joins the first iteration's correction only: added on every iteration it
     /// would be applied once per iteration, so the answer would depend on what the
     /// solve cost (docs/PHYSICS.md, "A fixed point").
+    ///
+    /// The first correction takes half a Jacobi step. A Jacobi step over-corrects the
+    /// stiffest mode (neighbours pushed in opposite directions) by up to a factor of
+    /// `1 − ωμ ≈ −1`; after an odd number of full steps that overshoot survives into the
+    /// velocities, and with one iteration it grew without bound (a resting column
+    /// boiled to 15 kJ). A half step damps exactly that mode, so every iteration count,
+    /// and a solve stopped early by `target_error`, is stable (docs/PHYSICS.md, "One
+    /// kernel").
     fn solve_density(&mut self) -> u32 {
         let cap = self.params.solver.iterations;
         let target = self.params.solver.target_error;
@@ -294,10 +302,12 @@ impl World {
             {
                 break;
             }
+            // The first correction of a substep takes half a step (see above).
+            let step = if done == 1 { 0.5 } else { 1.0 };
             if tensile {
-                self.apply_corrections::<true>();
+                self.apply_corrections::<true>(step);
             } else {
-                self.apply_corrections::<false>();
+                self.apply_corrections::<false>(step);
             }
         }
         done
@@ -351,9 +361,9 @@ impl World {
         let rho0 = self.params.fluid.rest_density;
         let eps = self.params.solver.relaxation * d.rest_grad2;
         // The kernels' constants are factored out of the sums (see `LambdaSums`).
-        let rho_scale = d.mass * k.poly6_coefficient();
+        let rho_scale = d.mass * k.spiky_coefficient();
         let grad_scale = d.volume * k.spiky_grad_coefficient();
-        let w_self = k.h2 * k.h2 * k.h2;
+        let w_self = k.h * k.h2;
         let walls = d.walls;
         let finish = |x: Vec3A,
                       sums: simd::LambdaSums,
@@ -446,12 +456,12 @@ impl World {
     /// `Δp_i = (m/ρ0) Σ_j (λ_i + λ_j + s_corr) ∇W_spiky + λ_i ψ ∇B(x_i)` (the walls push
     /// with the particle's own multiplier: they have no constraint of their own), stopped
     /// at the walls.
-    fn apply_corrections<const TENSILE: bool>(&mut self) {
+    fn apply_corrections<const TENSILE: bool>(&mut self, step: f32) {
         let d = self.derived;
         let corr = self.correction();
         let n = self.params.tensile.n;
         let lanes = self.correction_lanes();
-        let scale = d.volume * d.kernels.spiky_grad_coefficient();
+        let scale = step * d.volume * d.kernels.spiky_grad_coefficient();
         let blocks = self.grid.blocks();
         let s = &mut self.scratch;
         let (pred, lambda, pairs, wall_grad) = (&s.pred, &s.lambda, &s.pairs, &s.wall_grad);
@@ -483,7 +493,7 @@ impl World {
                     };
                     *out = d
                         .basin
-                        .clamp(pred[i] + scale * dp + lambda[i] * wall_grad[i]);
+                        .clamp(pred[i] + scale * dp + step * lambda[i] * wall_grad[i]);
                 }
             });
         std::mem::swap(&mut s.pred, &mut s.pred_next);
@@ -511,8 +521,8 @@ impl World {
         let eps = self.params.vorticity.epsilon;
         let scale = d.volume * k.spiky_grad_coefficient();
         let c = self.params.viscosity.c * d.volume * k.poly6_coefficient();
-        let rho_scale = d.mass * k.poly6_coefficient();
-        let w_self = k.h2 * k.h2 * k.h2;
+        let rho_scale = d.mass * k.spiky_coefficient();
+        let w_self = k.h * k.h2;
         let (rho0, walls) = (self.params.fluid.rest_density, d.walls);
         let s = &mut self.scratch;
         let blocks = self.grid.blocks();
@@ -571,8 +581,8 @@ impl World {
         let d = self.derived;
         let k = d.kernels;
         let c = self.params.viscosity.c * d.volume * k.poly6_coefficient();
-        let rho_scale = d.mass * k.poly6_coefficient();
-        let w_self = k.h2 * k.h2 * k.h2;
+        let rho_scale = d.mass * k.spiky_coefficient();
+        let w_self = k.h * k.h2;
         let (rho0, walls) = (self.params.fluid.rest_density, d.walls);
         let s = &mut self.scratch;
         let (pred, vel) = (&s.pred, &self.particles.vel);
@@ -585,9 +595,9 @@ impl World {
                     #[cfg(target_arch = "x86_64")]
                     // SAFETY: the path was detected on this CPU; indices come from the grid.
                     Path::Avx512 => unsafe {
-                        viscosity::avx512::xsph_sum(pred, vel, i, nbrs, k.h2)
+                        viscosity::avx512::xsph_sum(pred, vel, i, nbrs, k.h, k.h2)
                     },
-                    _ => viscosity::xsph_sum(pred, vel, i, nbrs, k.h2),
+                    _ => viscosity::xsph_sum(pred, vel, i, nbrs, k.h, k.h2),
                 };
                 *v = vel[i] + c * dv;
                 *rho = rho_scale * (w_self + w) + rho0 * walls.density(pred[i]);
@@ -673,8 +683,8 @@ impl World {
     }
 }
 
-/// `ρ_i = m (W(0) + Σ_j W(x_i − x_j))`, the fluid's part of the density (the walls add
-/// theirs).
+/// `ρ_i = m (W(0) + Σ_j W(x_i − x_j))` with the constraint's spiky kernel, the fluid's
+/// part of the density (the walls add theirs).
 #[inline(always)]
 pub(super) fn density_at(
     k: &super::Kernels,
@@ -684,9 +694,9 @@ pub(super) fn density_at(
     nbrs: &[u32],
 ) -> f32 {
     let xi = pos[i];
-    let mut w = k.poly6(0.0);
+    let mut w = k.spiky(0.0);
     for &j in nbrs {
-        w += k.poly6((xi - pos[j as usize]).length_squared());
+        w += k.spiky((xi - pos[j as usize]).length_squared());
     }
     mass * w
 }

@@ -1,17 +1,19 @@
 //! XSPH viscosity (Schechter & Bridson 2012, as Macklin & Müller 2013 eq. 17 use it):
 //! each particle's velocity is pulled towards the kernel-weighted mean of its neighbours'.
-//! The same kernel values give the density at the final positions.
+//! The same pass gives the density at the final positions (with the constraint's spiky
+//! kernel; XSPH itself smooths with poly6, as the paper's eq. 17).
 
 use glam::Vec3A;
 
-/// Raw sums `(Σ_j (h² − r²)³ (v_j − v_i), Σ_j (h² − r²)³)`, self excluded. Times the
-/// poly6 constant they are `Σ W_ij (v_j − v_i)` and `Σ W_ij`.
+/// Raw sums `(Σ_j (h² − r²)³ (v_j − v_i), Σ_j (h − r)³)`, self excluded. Times the
+/// poly6 and the spiky constant they are `Σ W_ij (v_j − v_i)` and the density's `Σ W_ij`.
 #[inline(always)]
 pub(super) fn xsph_sum(
     pos: &[Vec3A],
     vel: &[Vec3A],
     i: usize,
     nbrs: &[u32],
+    h: f32,
     h2: f32,
 ) -> (Vec3A, f32) {
     let (xi, vi) = (pos[i], vel[i]);
@@ -23,7 +25,8 @@ pub(super) fn xsph_sum(
         if r2 < h2 {
             let q = h2 - r2;
             let w = q * q * q;
-            w_sum += w;
+            let hr = h - r2.sqrt();
+            w_sum += hr * hr * hr;
             dv += w * (vel[j] - vi);
         }
     }
@@ -50,9 +53,10 @@ pub(super) mod avx512 {
         vel: &[Vec3A],
         i: usize,
         nbrs: &[u32],
+        h: f32,
         h2: f32,
     ) -> (Vec3A, f32) {
-        let l = Lanes::new(pos[i], 0.0, h2);
+        let l = Lanes::new(pos[i], h, h2);
         let vi = vel[i];
         let (vix, viy, viz) = (
             _mm512_set1_ps(vi.x),
@@ -66,7 +70,8 @@ pub(super) mod avx512 {
             let (live, idx, d) = unsafe { l.load(pos, chunk) };
             let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
             let w = l.poly6(live, &d);
-            ws = _mm512_add_ps(ws, w);
+            let (_, _, wd) = l.spiky_density(live, &d);
+            ws = _mm512_add_ps(ws, wd);
             ax = _mm512_fmadd_ps(w, _mm512_sub_ps(vx, vix), ax);
             ay = _mm512_fmadd_ps(w, _mm512_sub_ps(vy, viy), ay);
             az = _mm512_fmadd_ps(w, _mm512_sub_ps(vz, viz), az);

@@ -37,7 +37,8 @@ pub(super) struct CurlSums {
     pub omega: Vec3A,
     /// With XSPH fused in: [`super::viscosity::xsph_sum`]'s `Σ (h² − r²)³ (v_j − v_i)`.
     pub dv: Vec3A,
-    /// With XSPH fused in: `Σ (h² − r²)³`, self excluded.
+    /// With XSPH fused in: the spiky density sum `Σ (h − r)³`, self excluded, as the
+    /// constraint's ([`super::simd::LambdaSums::w`]).
     pub w: f32,
 }
 
@@ -60,15 +61,15 @@ pub(super) fn curl_sum<const XSPH: bool>(
         let r2 = d.length_squared();
         if r2 < h2 {
             let u = vel[j] - vi;
+            let r = r2.sqrt();
+            let hr = h - r;
             if XSPH {
                 let q = h2 - r2;
                 let w = q * q * q;
-                s.w += w;
+                s.w += hr * hr * hr;
                 s.dv += w * u;
             }
             if r2 > 0.0 {
-                let r = r2.sqrt();
-                let hr = h - r;
                 s.omega += (hr * hr / r * d).cross(u);
             }
         }
@@ -144,7 +145,7 @@ pub(super) mod avx512 {
             // SAFETY: as the function's contract.
             let (live, idx, d) = unsafe { l.load(pos, chunk) };
             let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
-            let (f, _) = l.spiky(live, &d);
+            let (f, _, wd) = l.spiky_density(live, &d);
             let (gx, gy, gz) = (
                 _mm512_mul_ps(f, d.x),
                 _mm512_mul_ps(f, d.y),
@@ -161,7 +162,7 @@ pub(super) mod avx512 {
             oz = _mm512_add_ps(oz, _mm512_fmsub_ps(gx, uy, _mm512_mul_ps(gy, ux)));
             if XSPH {
                 let w = l.poly6(live, &d);
-                ws = _mm512_add_ps(ws, w);
+                ws = _mm512_add_ps(ws, wd);
                 ax = _mm512_fmadd_ps(w, ux, ax);
                 ay = _mm512_fmadd_ps(w, uy, ay);
                 az = _mm512_fmadd_ps(w, uz, az);
