@@ -1,6 +1,7 @@
 //! The resting column's churn (docs/PHYSICS.md, "What is left"): kinetic energy, median
 //! speed and volume over time, for solver settings given as `key=value` arguments
-//! (`iterations`, `substeps`, `relaxation`, `xsph`, `scorr` (0/1), `steps`, `width`).
+//! (`iterations`, `substeps`, `relaxation`, `xsph`, `scorr` (0/1), `steps`, `width`), or
+//! of another scene (`scene=FILE`, before the others; `width` then does not apply).
 //! `cargo run --release --example churn -- iterations=16`.
 
 use fountain::sim::World;
@@ -9,6 +10,10 @@ fn main() -> anyhow::Result<()> {
     let mut scene = fountain::physics::column_scene();
     let mut steps = 240u64;
     for arg in std::env::args().skip(1) {
+        if let Some(path) = arg.strip_prefix("scene=") {
+            scene = fountain::config::load_scene(path)?;
+            continue;
+        }
         let (k, v) = arg
             .split_once('=')
             .ok_or_else(|| anyhow::anyhow!("`{arg}`: want key=value"))?;
@@ -37,6 +42,9 @@ fn main() -> anyhow::Result<()> {
             let mid = speeds.len() / 2;
             let median = *speeds.select_nth_unstable_by(mid, f32::total_cmp).1;
             let e = fountain::physics::energy(&w);
+            let still = |v: f32| speeds.iter().filter(|&&x| x < v).count() as f32 / speeds.len() as f32;
+            let (s1, s5) = (100.0 * still(0.01), 100.0 * still(0.05));
+            println!("  below 0.01 m/s {s1:.0} %, below 0.05 m/s {s5:.0} %");
             println!(
                 "step {s:4}: KE {:8.2} J, median {:.3} m/s, volume {:+.2} %, err {:.3} %, PE {:.1}",
                 e.kinetic,
