@@ -231,7 +231,7 @@ impl Grid {
             for i in lo..hi {
                 match path {
                     #[cfg(target_arch = "x86_64")]
-                    Path::Avx512 => {
+                    Path::Avx512(_) => {
                         let key = this.sorted_keys[i];
                         if staged != Some(key) {
                             block.stage.fill(sorted, &this.stencil_runs(i));

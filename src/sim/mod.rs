@@ -266,15 +266,10 @@ impl World {
         self.derived.path
     }
 
-    /// Forces an implementation of the neighbour sums (for tests and benchmarks).
-    /// Asking for AVX-512 on a CPU without it gives the portable path.
+    /// Chooses the implementation of the neighbour sums (for tests and benchmarks). A
+    /// `Path::Avx512` exists only where [`simd::Path::detect`] found the CPU to have it.
     pub fn with_simd_path(mut self, path: simd::Path) -> Self {
-        let detected = simd::Path::detect();
-        self.derived.path = if path == simd::Path::Avx512 && detected != simd::Path::Avx512 {
-            simd::Path::Portable
-        } else {
-            path
-        };
+        self.derived.path = path;
         self
     }
 

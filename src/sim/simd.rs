@@ -10,26 +10,50 @@
 use glam::Vec3A;
 
 /// Which implementation of the neighbour sums a world uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, PartialEq, Eq)]
 pub enum Path {
     /// Portable scalar loops.
     Portable,
-    /// AVX-512F, 16 neighbours at a time.
-    Avx512,
+    /// AVX-512F, 16 neighbours at a time, with the proof that this CPU has it.
+    Avx512(Avx512),
+}
+
+/// Proof that the CPU running this process supports AVX-512F: only [`Path::detect`]
+/// makes one, so a `Path::Avx512` cannot be asked for on a CPU without it, and the lane
+/// loops behind it are safe to call (their neighbour indices are checked in the lanes).
+///
+/// ```compile_fail
+/// // Outside `sim::simd` the proof cannot be forged:
+/// let forged = fountain::sim::simd::Avx512 { _detected: () };
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Avx512 {
+    _detected: (),
 }
 
 impl Path {
-    /// The fastest path this CPU supports, unless `FOUNTAIN_SIMD=portable` asks for the
-    /// portable one.
+    /// The fastest path this CPU supports. (Choosing the portable one is the caller's:
+    /// `World::with_simd_path`, `fountain bench step --paths portable`.)
     pub fn detect() -> Self {
-        if std::env::var("FOUNTAIN_SIMD").is_ok_and(|v| v == "portable") {
-            return Path::Portable;
-        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") {
-            return Path::Avx512;
+            return Path::Avx512(Avx512 { _detected: () });
         }
         Path::Portable
+    }
+
+    /// Whether this is the AVX-512 path.
+    pub fn is_avx512(self) -> bool {
+        matches!(self, Path::Avx512(_))
+    }
+}
+
+impl std::fmt::Debug for Path {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Path::Portable => "Portable",
+            Path::Avx512(_) => "Avx512",
+        })
     }
 }
 
@@ -127,6 +151,16 @@ impl PairTerms {
         }
         fit(&mut self.t, if tensile { pairs } else { 0 });
     }
+
+    /// Panics unless the terms hold `pairs` pairs (`t` too when `tensile`): what the
+    /// lane loops read and write without checking each access.
+    #[inline]
+    fn check_room(&self, pairs: usize, tensile: bool) {
+        let ok = self.f.len() >= pairs
+            && self.d.iter().all(|d| d.len() >= pairs)
+            && (!tensile || self.t.len() >= pairs);
+        assert!(ok, "pair terms hold fewer than {pairs} pairs");
+    }
 }
 
 /// Portable `Σ_j (λ_i + λ_j + s_corr) (h − r)²/r · (x_i − x_j)`, with `s_corr =
@@ -163,6 +197,43 @@ pub fn correction_sum<const TENSILE: bool>(
         }
     }
     Vec3A::new(px, py, pz)
+}
+
+/// [`avx512::lambda_sums`], made safe: `cpu` proves the CPU has AVX-512F, and the room
+/// in `terms` is checked here (neighbour indices are checked in the lanes).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub fn lambda_sums_avx512<const TENSILE: bool>(
+    cpu: Avx512,
+    pos: &[Vec3A],
+    i: usize,
+    nbrs: &[u32],
+    c: &Correction,
+    terms: &mut PairTerms,
+    at: usize,
+) -> LambdaSums {
+    let _ = cpu;
+    terms.check_room(at + nbrs.len(), TENSILE);
+    // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F; room checked above.
+    unsafe { avx512::lambda_sums::<TENSILE>(pos, i, nbrs, c, terms, at) }
+}
+
+/// [`avx512::correction_sum`], made safe as [`lambda_sums_avx512`] is.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub fn correction_sum_avx512<const TENSILE: bool>(
+    cpu: Avx512,
+    lambda: &[f32],
+    i: usize,
+    nbrs: &[u32],
+    c: &Correction,
+    terms: &PairTerms,
+    at: usize,
+) -> Vec3A {
+    let _ = cpu;
+    terms.check_room(at + nbrs.len(), TENSILE);
+    // SAFETY: as in `lambda_sums_avx512`.
+    unsafe { avx512::correction_sum::<TENSILE>(lambda, i, nbrs, c, terms, at) }
 }
 
 /// `W(r)/W(Δq)`, floored so that its 4th power stays out of the subnormal range near
@@ -228,6 +299,21 @@ pub(crate) mod avx512 {
         unsafe { _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), mask, idx, base) }
     }
 
+    /// The first 16 (or fewer) indices of `chunk`, and the mask of those below `len`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub fn load_indices(chunk: &[u32], len: usize) -> (__mmask16, __m512i) {
+        let room: __mmask16 = if chunk.len() >= 16 {
+            0xFFFF
+        } else {
+            ((1u32 << chunk.len()) - 1) as u16
+        };
+        // SAFETY: `room` covers only elements of `chunk`.
+        let idx = unsafe { _mm512_maskz_loadu_epi32(room, chunk.as_ptr() as *const i32) };
+        let bound = _mm512_set1_epi32(len.min(u32::MAX as usize) as u32 as i32);
+        (room & _mm512_cmplt_epu32_mask(idx, bound), idx)
+    }
+
     /// Sums each of three accumulators across its lanes (a fixed order: deterministic).
     #[inline]
     #[target_feature(enable = "avx512f")]
@@ -275,22 +361,17 @@ pub(crate) mod avx512 {
         }
 
         /// Loads up to 16 neighbour indices and their offsets from particle `i`.
-        /// Returns the live-lane mask, the indices and the offsets.
-        ///
-        /// # Safety
-        /// Every index in `chunk` must be below `pos.len()`; `chunk.len() <= 16`.
+        /// Returns the live-lane mask, the indices and the offsets. Lanes whose index is
+        /// not below `pos.len()` stay dead (never read): a damaged list cannot reach
+        /// past the array, so the sums need no promise about their indices.
         #[inline]
         #[target_feature(enable = "avx512f")]
-        pub unsafe fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__mmask16, __m512i, Delta) {
-            let live: __mmask16 = if chunk.len() >= 16 {
-                0xFFFF
-            } else {
-                ((1u32 << chunk.len()) - 1) as u16
-            };
-            // SAFETY: `live` covers exactly `chunk`; the indices address `pos`.
-            let (idx, (xj, yj, zj)) = unsafe {
-                let idx = _mm512_maskz_loadu_epi32(live, chunk.as_ptr() as *const i32);
-                (idx, gather_xyz(pos.as_ptr() as *const f32, idx, live))
+        pub fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__mmask16, __m512i, Delta) {
+            // SAFETY: the mask covers `chunk[..16]` at most; the gather reads only lanes
+            // whose index was checked against `pos.len()`.
+            let (live, idx, (xj, yj, zj)) = unsafe {
+                let (live, idx) = load_indices(chunk, pos.len());
+                (live, idx, gather_xyz(pos.as_ptr() as *const f32, idx, live))
             };
             let (x, y, z) = (
                 _mm512_sub_ps(self.x, xj),
@@ -340,8 +421,8 @@ pub(crate) mod avx512 {
     /// [`correction_sum`]; the `s_corr` ratio too when `TENSILE`.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F, every index in `nbrs` must be `< pos.len()`, and
-    /// `terms` must have room for `at + nbrs.len()` pairs (`t` too when `TENSILE`).
+    /// The CPU must support AVX-512F, and `terms` must have room for `at + nbrs.len()`
+    /// pairs (`t` too when `TENSILE`). [`super::lambda_sums_avx512`] checks both.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn lambda_sums<const TENSILE: bool>(
         pos: &[Vec3A],
@@ -358,8 +439,7 @@ pub(crate) mod avx512 {
         let t_rest = _mm512_set1_ps(c.t_rest);
         let (mut w, mut gx, mut gy, mut gz, mut g2) = (zero, zero, zero, zero, zero);
         for (n, chunk) in nbrs.chunks(16).enumerate() {
-            // SAFETY: the function's contract.
-            let (live, _, d) = unsafe { l.load(pos, chunk) };
+            let (live, _, d) = l.load(pos, chunk);
             let (f, hr2, wd) = l.spiky_density(live, &d);
             w = _mm512_add_ps(w, wd);
             gx = _mm512_fmadd_ps(f, d.x, gx);
@@ -396,9 +476,10 @@ pub(crate) mod avx512 {
     /// the pair terms [`lambda_sums`] kept at these positions.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F; every index in `nbrs` must be `< lambda.len()`;
-    /// `terms[at..at + nbrs.len()]` must have been filled by [`lambda_sums`] for the same
-    /// particle and positions (with the same `TENSILE`).
+    /// The CPU must support AVX-512F, and `terms` must hold `at + nbrs.len()` pairs (`t`
+    /// too when `TENSILE`). [`super::correction_sum_avx512`] checks both. The result is
+    /// the correction only if [`lambda_sums`] filled those terms for the same particle
+    /// and positions (with the same `TENSILE`).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn correction_sum<const TENSILE: bool>(
         lambda: &[f32],
@@ -414,15 +495,11 @@ pub(crate) mod avx512 {
         let li = _mm512_set1_ps(lambda[i]);
         let (mut px, mut py, mut pz) = (zero, zero, zero);
         for (n, chunk) in nbrs.chunks(16).enumerate() {
-            let live: __mmask16 = if chunk.len() >= 16 {
-                0xFFFF
-            } else {
-                ((1u32 << chunk.len()) - 1) as u16
-            };
+            let (live, idx) = load_indices(chunk, lambda.len());
             let k = at + 16 * n;
-            // SAFETY: the function's contract; `live` covers exactly the chunk.
+            // SAFETY: the function's contract for `terms`; the gather reads only indices
+            // checked against `lambda.len()`.
             unsafe {
-                let idx = _mm512_maskz_loadu_epi32(live, chunk.as_ptr() as *const i32);
                 let lj = gather_f32(lambda.as_ptr(), idx, live);
                 let mut coeff = _mm512_add_ps(li, lj);
                 if TENSILE {

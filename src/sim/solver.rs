@@ -315,9 +315,13 @@ impl World {
 
     /// Whether the AVX-512 correction runs (it has `s_corr` with exponent 4 only), and so
     /// whether the λ pass keeps the pair terms for it.
-    fn correction_lanes(&self) -> bool {
-        self.derived.path == Path::Avx512
-            && (!self.params.tensile.enabled || self.params.tensile.n == 4)
+    fn correction_lanes(&self) -> Option<simd::Avx512> {
+        match self.derived.path {
+            simd::Path::Avx512(cpu) if !self.params.tensile.enabled || self.params.tensile.n == 4 => {
+                Some(cpu)
+            }
+            _ => None,
+        }
     }
 
     /// The kernel and `s_corr` constants of the position correction.
@@ -385,11 +389,11 @@ impl World {
             *density = rho;
         };
         #[cfg(target_arch = "x86_64")]
-        if d.path == Path::Avx512 {
-            if self.correction_lanes() && tensile {
-                self.lambda_lanes::<true>(finish);
+        if let Path::Avx512(cpu) = d.path {
+            if self.correction_lanes().is_some() && tensile {
+                self.lambda_lanes::<true>(cpu, finish);
             } else {
-                self.lambda_lanes::<false>(finish);
+                self.lambda_lanes::<false>(cpu, finish);
             }
             return;
         }
@@ -417,6 +421,7 @@ impl World {
     #[cfg(target_arch = "x86_64")]
     fn lambda_lanes<const TENSILE: bool>(
         &mut self,
+        cpu: simd::Avx512,
         finish: impl Fn(Vec3A, simd::LambdaSums, &mut f32, &mut f32, &mut Vec3A) + Sync,
     ) {
         let corr = self.correction();
@@ -436,18 +441,15 @@ impl World {
                     lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
                 {
                     let i = b * BLOCK + k;
-                    // SAFETY: the path was detected on this CPU; neighbour indices come
-                    // from the grid; `terms` was sized to the block's list.
-                    let sums = unsafe {
-                        simd::avx512::lambda_sums::<TENSILE>(
-                            pred,
-                            i,
-                            block.of(k),
-                            &corr,
-                            terms,
-                            block.offset(k),
-                        )
-                    };
+                    let sums = simd::lambda_sums_avx512::<TENSILE>(
+                        cpu,
+                        pred,
+                        i,
+                        block.of(k),
+                        &corr,
+                        terms,
+                        block.offset(k),
+                    );
                     finish(pred[i], sums, lambda, density, wall_grad);
                 }
             });
@@ -472,24 +474,20 @@ impl World {
             .for_each(|(b, (out, block))| {
                 for (k, out) in out.iter_mut().enumerate() {
                     let (i, nbrs) = (b * BLOCK + k, block.of(k));
-                    let dp = if lanes {
-                        #[cfg(target_arch = "x86_64")]
-                        // SAFETY: the λ pass of this iteration kept this block's terms
+                    let dp = match lanes {
+                        // The λ pass of this iteration kept this block's terms
                         // (`correction_lanes`), with the same `TENSILE`.
-                        unsafe {
-                            simd::avx512::correction_sum::<TENSILE>(
-                                lambda,
-                                i,
-                                nbrs,
-                                &corr,
-                                &pairs[b],
-                                block.offset(k),
-                            )
-                        }
-                        #[cfg(not(target_arch = "x86_64"))]
-                        unreachable!()
-                    } else {
-                        simd::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr, n)
+                        #[cfg(target_arch = "x86_64")]
+                        Some(cpu) => simd::correction_sum_avx512::<TENSILE>(
+                            cpu,
+                            lambda,
+                            i,
+                            nbrs,
+                            &corr,
+                            &pairs[b],
+                            block.offset(k),
+                        ),
+                        _ => simd::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr, n),
                     };
                     *out = d
                         .basin
@@ -542,10 +540,9 @@ impl World {
                     let (i, nbrs) = (b * BLOCK + n, block.of(n));
                     let sums = match d.path {
                         #[cfg(target_arch = "x86_64")]
-                        // SAFETY: the path was detected on this CPU; indices come from the grid.
-                        Path::Avx512 => unsafe {
-                            vorticity::avx512::curl_sum::<XSPH>(pred, vel, i, nbrs, k.h, k.h2)
-                        },
+                        Path::Avx512(cpu) => {
+                            vorticity::curl_sum_avx512::<XSPH>(cpu, pred, vel, i, nbrs, k.h, k.h2)
+                        }
                         _ => vorticity::curl_sum::<XSPH>(pred, vel, i, nbrs, k.h, k.h2),
                     };
                     omega[n] = scale * sums.omega;
@@ -560,10 +557,9 @@ impl World {
         per_particle(blocks, &mut s.vel_next, |i, nbrs, v| {
             let sum = match d.path {
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: as above.
-                Path::Avx512 => unsafe {
-                    vorticity::avx512::eta_sum(pred, omega_len, i, nbrs, k.h, k.h2)
-                },
+                Path::Avx512(cpu) => {
+                    vorticity::eta_sum_avx512(cpu, pred, omega_len, i, nbrs, k.h, k.h2)
+                }
                 _ => vorticity::eta_sum(pred, omega_len, i, nbrs, k.h, k.h2),
             };
             let mut vi = vel[i];
@@ -576,7 +572,7 @@ impl World {
     }
 
     /// XSPH viscosity, fused with the density measurement at the final positions:
-    /// `v_i += c Σ_j V (v_j − v_i) W_ij`, `ρ_i = m (W(0) + Σ_j W_ij)`.
+    /// `v_i += c Σ_j V (v_j − v_i) W_ij` (poly6), `ρ_i = m (W(0) + Σ_j W_ij)` (spiky).
     fn apply_viscosity(&mut self) {
         let d = self.derived;
         let k = d.kernels;
@@ -593,10 +589,7 @@ impl World {
             |i, nbrs, v, rho| {
                 let (dv, w) = match d.path {
                     #[cfg(target_arch = "x86_64")]
-                    // SAFETY: the path was detected on this CPU; indices come from the grid.
-                    Path::Avx512 => unsafe {
-                        viscosity::avx512::xsph_sum(pred, vel, i, nbrs, k.h, k.h2)
-                    },
+                    Path::Avx512(cpu) => viscosity::xsph_sum_avx512(cpu, pred, vel, i, nbrs, k.h, k.h2),
                     _ => viscosity::xsph_sum(pred, vel, i, nbrs, k.h, k.h2),
                 };
                 *v = vel[i] + c * dv;

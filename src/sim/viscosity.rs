@@ -33,6 +33,25 @@ pub(super) fn xsph_sum(
     (dv, w_sum)
 }
 
+/// [`avx512::xsph_sum`], made safe: `cpu` proves the CPU has AVX-512F, the lengths are
+/// checked here and the neighbour indices in the lanes.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(super) fn xsph_sum_avx512(
+    cpu: super::simd::Avx512,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    i: usize,
+    nbrs: &[u32],
+    h: f32,
+    h2: f32,
+) -> (Vec3A, f32) {
+    let _ = cpu;
+    assert!(vel.len() >= pos.len());
+    // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F; lengths checked.
+    unsafe { avx512::xsph_sum(pos, vel, i, nbrs, h, h2) }
+}
+
 #[cfg(target_arch = "x86_64")]
 pub(super) mod avx512 {
     //! The lane loop of [`super::xsph_sum`].
@@ -45,8 +64,8 @@ pub(super) mod avx512 {
     /// [`super::xsph_sum`], 16 lanes at a time.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F; every index in `nbrs` must be below `pos.len()`
-    /// and `vel.len()`.
+    /// The CPU must support AVX-512F, and `vel` must be at least as long as `pos`
+    /// ([`super::xsph_sum_avx512`] checks both).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn xsph_sum(
         pos: &[Vec3A],
@@ -66,8 +85,8 @@ pub(super) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            // SAFETY: as the function's contract.
-            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
             let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
             let w = l.poly6(live, &d);
             let (_, _, wd) = l.spiky_density(live, &d);

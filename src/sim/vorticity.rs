@@ -96,6 +96,43 @@ pub(super) fn eta_sum(
     eta
 }
 
+/// [`avx512::curl_sum`], made safe: `cpu` proves the CPU has AVX-512F, the lengths are
+/// checked here and the neighbour indices in the lanes.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(super) fn curl_sum_avx512<const XSPH: bool>(
+    cpu: super::simd::Avx512,
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    i: usize,
+    nbrs: &[u32],
+    h: f32,
+    h2: f32,
+) -> CurlSums {
+    let _ = cpu;
+    assert!(vel.len() >= pos.len());
+    // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F; lengths checked.
+    unsafe { avx512::curl_sum::<XSPH>(pos, vel, i, nbrs, h, h2) }
+}
+
+/// [`avx512::eta_sum`], made safe as [`curl_sum_avx512`] is.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(super) fn eta_sum_avx512(
+    cpu: super::simd::Avx512,
+    pos: &[Vec3A],
+    omega_len: &[f32],
+    i: usize,
+    nbrs: &[u32],
+    h: f32,
+    h2: f32,
+) -> Vec3A {
+    let _ = cpu;
+    assert!(omega_len.len() >= pos.len());
+    // SAFETY: as in `curl_sum_avx512`.
+    unsafe { avx512::eta_sum(pos, omega_len, i, nbrs, h, h2) }
+}
+
 /// The confinement force `f_i = ε (N × ω_i)`, `N = η/|η|`.
 #[inline(always)]
 pub(super) fn confinement(epsilon: f32, eta: Vec3A, omega: Vec3A) -> Vec3A {
@@ -120,8 +157,8 @@ pub(super) mod avx512 {
     /// [`super::curl_sum`], 16 lanes at a time.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F; every index in `nbrs` must be below `pos.len()`
-    /// and `vel.len()`.
+    /// The CPU must support AVX-512F, and `vel` must be at least as long as `pos`
+    /// ([`super::curl_sum_avx512`] checks both).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn curl_sum<const XSPH: bool>(
         pos: &[Vec3A],
@@ -142,8 +179,8 @@ pub(super) mod avx512 {
         let (mut ox, mut oy, mut oz) = (zero, zero, zero);
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            // SAFETY: as the function's contract.
-            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
             let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
             let (f, _, wd) = l.spiky_density(live, &d);
             let (gx, gy, gz) = (
@@ -182,7 +219,7 @@ pub(super) mod avx512 {
     /// [`super::eta_sum`], 16 lanes at a time.
     ///
     /// # Safety
-    /// As [`curl_sum`], with `omega_len` for `vel`.
+    /// As [`curl_sum`], with `omega_len` for `vel` ([`super::eta_sum_avx512`]).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn eta_sum(
         pos: &[Vec3A],
@@ -197,8 +234,8 @@ pub(super) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut ex, mut ey, mut ez) = (zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            // SAFETY: as the function's contract.
-            let (live, idx, d) = unsafe { l.load(pos, chunk) };
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `omega_len` is as long (the contract).
             let wj = unsafe { gather_f32(omega_len.as_ptr(), idx, live) };
             let (f, _) = l.spiky(live, &d);
             let s = _mm512_mul_ps(_mm512_sub_ps(wj, wi), f);
