@@ -197,6 +197,7 @@ fn status() -> Status {
         real_time_factor: 1.0,
         rejected_inputs: 0,
         rejected_by_reason: Default::default(),
+        inputs: Default::default(),
         pump_mode: PumpMode::Music,
         points_rate_hz: 0.0,
         behind_warnings: 0,

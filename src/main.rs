@@ -485,6 +485,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         real_time_factor: 1.0,
         rejected_inputs: 0,
         rejected_by_reason: Default::default(),
+        inputs: Default::default(),
         pump_mode: fountain::node::PumpMode::Music,
         points_rate_hz: args.points_rate,
         behind_warnings: 0,

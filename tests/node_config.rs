@@ -80,6 +80,7 @@ fn diagnostics_warn_below_the_configured_real_time_factor() {
         real_time_factor: 0.8,
         rejected_inputs: 0,
         rejected_by_reason: Default::default(),
+        inputs: Default::default(),
         pump_mode: PumpMode::Music,
         points_rate_hz: 30.0,
         behind_warnings: 0,

@@ -235,6 +235,7 @@ fn a_blow_up_is_an_error_on_diagnostics_and_in_the_density_message() {
         real_time_factor: 1.0,
         rejected_inputs: 0,
         rejected_by_reason: Default::default(),
+        inputs: Default::default(),
         pump_mode: fountain::node::PumpMode::Music,
         points_rate_hz: 30.0,
         behind_warnings: 0,

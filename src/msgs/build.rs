@@ -219,6 +219,18 @@ pub fn diagnostics_message(
             .iter()
             .map(|(kind, n)| kv(&format!("rejected {kind}"), n.to_string())),
     );
+    // Inputs lost before the node read them, and the ones that passed, per input (issue 17).
+    let inputs = &status.inputs;
+    lp.values
+        .push(kv("dropped_inputs", inputs.dropped.to_string()));
+    lp.values.extend(
+        (inputs.dropped_by_reason.iter())
+            .map(|(kind, n)| kv(&format!("dropped {kind}"), n.to_string()))
+            .chain(
+                (inputs.accepted.iter())
+                    .map(|(source, n)| kv(&format!("accepted {source}"), n.to_string())),
+            ),
+    );
     match &status.governor {
         None => lp.values.push(kv("governor", "off".into())),
         Some(g) => lp.values.extend([

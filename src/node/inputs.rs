@@ -119,6 +119,100 @@ pub fn validate_publish_rate(source: &str, hz: f64) -> Result<Input, Rejection> 
     }
 }
 
+/// Most writers [`SequenceGaps`] remembers; past it, the one heard from longest ago is
+/// forgotten (its next sample then starts it afresh, so at worst that writer's losses
+/// before it are not counted). A peer that makes writers without end costs no memory.
+pub const MAX_TRACKED_WRITERS: usize = 1024;
+
+/// Counts the samples each writer sent that the node never read, from the sequence
+/// numbers of the samples it did read: a writer numbers its samples one by one, so the
+/// gap between two read samples of one writer is what was lost between them (overwritten
+/// in a full queue, skipped by the writer). This is DDS's "sample lost" rule, applied
+/// where the node reads.
+#[derive(Clone, Debug)]
+pub struct SequenceGaps<K> {
+    /// Per writer: the next sequence number expected, and when it was last heard from.
+    next: std::collections::BTreeMap<K, (u64, u64)>,
+    /// A counter of samples seen, for "heard from longest ago".
+    clock: u64,
+}
+
+impl<K> Default for SequenceGaps<K> {
+    fn default() -> Self {
+        Self {
+            next: Default::default(),
+            clock: 0,
+        }
+    }
+}
+
+/// A sample's sequence number repeats or goes back: (what came, the least expected).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OutOfSequence(pub u64, pub u64);
+
+impl<K: Ord + Clone> SequenceGaps<K> {
+    /// Counts sample `seq` of `writer`: how many of its samples were lost since the last
+    /// one read. For a writer not seen before, `first` is where its numbering starts if
+    /// every sample it sent was meant for this reader (the losses before its first read
+    /// sample count too), or `None` when some may have gone before the reader was there
+    /// (its first read sample only sets where counting starts). A number that repeats or
+    /// goes back is an error (an honest writer never sends one) and changes nothing.
+    pub fn observe(
+        &mut self,
+        writer: &K,
+        seq: u64,
+        first: Option<u64>,
+    ) -> Result<u64, OutOfSequence> {
+        self.clock += 1;
+        let clock = self.clock;
+        if let Some((next, heard)) = self.next.get_mut(writer) {
+            if seq < *next {
+                return Err(OutOfSequence(seq, *next));
+            }
+            let lost = seq - *next;
+            (*next, *heard) = (seq.saturating_add(1), clock);
+            return Ok(lost);
+        }
+        let lost = match first {
+            Some(f) if seq >= f => seq - f,
+            Some(f) => return Err(OutOfSequence(seq, f)),
+            None => 0,
+        };
+        if self.next.len() >= MAX_TRACKED_WRITERS
+            && let Some(oldest) = self
+                .next
+                .iter()
+                .min_by_key(|(_, (_, heard))| *heard)
+                .map(|(k, _)| k.clone())
+        {
+            self.next.remove(&oldest);
+        }
+        self.next
+            .insert(writer.clone(), (seq.saturating_add(1), clock));
+        Ok(lost)
+    }
+
+    /// Forgets the writers for which `keep` is false (writers that went away).
+    pub fn retain(&mut self, mut keep: impl FnMut(&K) -> bool) {
+        self.next.retain(|k, _| keep(k));
+    }
+
+    /// Whether `writer` is remembered.
+    pub fn knows(&self, writer: &K) -> bool {
+        self.next.contains_key(writer)
+    }
+
+    /// Writers remembered.
+    pub fn len(&self) -> usize {
+        self.next.len()
+    }
+
+    /// Whether no writer is remembered.
+    pub fn is_empty(&self) -> bool {
+        self.next.is_empty()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,5 +244,38 @@ mod tests {
             validate_note("t", -1.0, 1.0, 0.0),
             Ok(Input::Note { pitch: None, .. })
         ));
+    }
+
+    #[test]
+    fn gaps_between_read_samples_are_the_lost_ones() {
+        let mut g = SequenceGaps::default();
+        // A writer counted from its first sample (0): 0 and 1 were lost before 2.
+        assert_eq!(g.observe(&"a", 2, Some(0)), Ok(2));
+        assert_eq!(g.observe(&"a", 3, Some(0)), Ok(0));
+        assert_eq!(g.observe(&"a", 10, Some(0)), Ok(6));
+        // Repeats and steps back are refused and change nothing.
+        assert_eq!(g.observe(&"a", 10, Some(0)), Err(OutOfSequence(10, 11)));
+        assert_eq!(g.observe(&"a", 4, Some(0)), Err(OutOfSequence(4, 11)));
+        assert_eq!(g.observe(&"a", 11, Some(0)), Ok(0));
+        // A writer that may have sent before the reader was there starts at its first.
+        assert_eq!(g.observe(&"b", 500, None), Ok(0));
+        assert_eq!(g.observe(&"b", 502, None), Ok(1));
+        // Huge jumps saturate instead of overflowing.
+        assert_eq!(g.observe(&"b", u64::MAX, None), Ok(u64::MAX - 503));
+        assert_eq!(g.observe(&"b", u64::MAX, None), Ok(0));
+        g.retain(|k| *k == "b");
+        assert_eq!(g.len(), 1);
+    }
+
+    #[test]
+    fn endless_writers_are_forgotten_oldest_first() {
+        let mut g = SequenceGaps::default();
+        for w in 0..(MAX_TRACKED_WRITERS as u64 + 10) {
+            g.observe(&w, 0, Some(0)).unwrap();
+        }
+        assert_eq!(g.len(), MAX_TRACKED_WRITERS);
+        // The first ten are gone: their next sample starts them afresh.
+        assert_eq!(g.observe(&0, 5, None), Ok(0));
+        assert_eq!(g.observe(&(MAX_TRACKED_WRITERS as u64 + 9), 5, None), Ok(4));
     }
 }

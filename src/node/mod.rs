@@ -93,6 +93,9 @@ pub struct Status {
     /// The refused inputs by source and kind of reason (e.g. `/fountain/pump: malformed`),
     /// for `/diagnostics`; their sum is `rejected_inputs`.
     pub rejected_by_reason: BTreeMap<String, u32>,
+    /// Inputs accepted and inputs lost before the node read them, per input, from the
+    /// transports that can tell (iceoryx2 and ROS 2 pump commands and notes).
+    pub inputs: InputCounts,
     /// The pump's driver.
     pub pump_mode: PumpMode,
     /// Points publish rate, simulated Hz (0 = every step).
@@ -106,6 +109,24 @@ pub struct Status {
     pub failed_sinks: Vec<SinkFailure>,
     /// The real-time governor, when it is on.
     pub governor: Option<GovernorStatus>,
+}
+
+/// What the transports counted of their inputs besides the rejections: how many passed
+/// validation, and how many were lost before the node read them (issue 17). A transport
+/// knows what it lost from per-writer sequence numbers: the DDS sequence number of each
+/// sample (ROS 2), the [`InputHeader`](crate::transport::iox2::InputHeader) sequence of
+/// each sample (iceoryx2). For an input that counts, accepted + rejected + dropped is
+/// what its writers sent from the first sample the node read from each (see
+/// `docs/ROS2.md`, "Inputs the node never read", and the README's iceoryx2 section).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct InputCounts {
+    /// Inputs that passed validation, by source (`/fountain/pump`, `fountain/note`).
+    pub accepted: BTreeMap<String, u64>,
+    /// Inputs lost before the node read them, by source and reason
+    /// (`/fountain/pump: sequence gap`, `fountain/note: queue overflow`).
+    pub dropped_by_reason: BTreeMap<String, u64>,
+    /// The sum of `dropped_by_reason`.
+    pub dropped: u64,
 }
 
 /// A sink that stopped for good.
@@ -154,6 +175,10 @@ impl GovernorStatus {
 pub struct Inbox {
     inputs: Vec<Input>,
     rejected: Vec<Rejection>,
+    /// Accepted inputs by source, in runs (consecutive inputs of one source, one entry).
+    accepted: Vec<(String, u64)>,
+    /// Inputs lost before they were read: (source, reason, how many).
+    dropped: Vec<(String, &'static str, u64)>,
 }
 
 impl Inbox {
@@ -170,6 +195,24 @@ impl Inbox {
         match r {
             Ok(i) => self.push(i),
             Err(e) => self.reject(e),
+        }
+    }
+    /// Queues the outcome of a `validate_*` call on an input of `source` whose losses are
+    /// counted too ([`Inbox::dropped`]), counting it as accepted when it passed.
+    pub fn offer_counted(&mut self, source: &str, r: Result<Input, Rejection>) {
+        if r.is_ok() {
+            match self.accepted.last_mut() {
+                Some((s, n)) if s == source => *n += 1,
+                _ => self.accepted.push((source.to_string(), 1)),
+            }
+        }
+        self.offer(r);
+    }
+    /// Records `n` inputs of `source` lost before the node read them, for `reason` (a
+    /// short fixed phrase: it is the key they are counted and rate-limited under).
+    pub fn dropped(&mut self, source: &str, reason: &'static str, n: u64) {
+        if n > 0 {
+            self.dropped.push((source.to_string(), reason, n));
         }
     }
 }
@@ -325,6 +368,7 @@ impl<C: NodeClock> Node<C> {
             real_time_factor: 1.0,
             rejected_inputs: 0,
             rejected_by_reason: BTreeMap::new(),
+            inputs: InputCounts::default(),
             pump_mode: PumpMode::Music,
             points_rate_hz: options.points_rate_hz,
             behind_warnings: 0,
@@ -518,6 +562,30 @@ impl<C: NodeClock> Node<C> {
         format!("rejected: {r}")
     }
 
+    /// Counts `n` inputs of `source` lost before the node read them, and logs them at
+    /// most once per [`REJECTION_LOG_INTERVAL`] per source and reason, as rejections.
+    fn count_dropped(&mut self, source: &str, reason: &str, n: u64) {
+        let c = &mut self.status.inputs;
+        c.dropped = c.dropped.saturating_add(n);
+        let kind = format!("{source}: {reason}");
+        let total = c.dropped_by_reason.entry(kind.clone()).or_insert(0);
+        *total = total.saturating_add(n);
+        let total = *total;
+        let now = self.clock.now();
+        let key = format!("dropped {kind}");
+        // The line carries the running total, so one skipped in between loses nothing.
+        let quiet = self
+            .rejection_log
+            .get(&key)
+            .is_some_and(|(last, _)| now.saturating_sub(*last) < REJECTION_LOG_INTERVAL);
+        if !quiet {
+            log::warn!(
+                "{n} input(s) on {source} lost before the node read them ({reason}; {total} so far)"
+            );
+            self.rejection_log.insert(key, (now, 0));
+        }
+    }
+
     fn repace(&mut self) {
         self.origin = (self.clock.now(), self.status.steps_taken);
         self.last_step_end = None;
@@ -531,6 +599,13 @@ impl<C: NodeClock> Node<C> {
         }
         for r in inbox.rejected {
             self.count_rejection(r);
+        }
+        for (source, n) in inbox.accepted {
+            let a = self.status.inputs.accepted.entry(source).or_insert(0);
+            *a = a.saturating_add(n);
+        }
+        for (source, reason, n) in inbox.dropped {
+            self.count_dropped(&source, reason, n);
         }
         for i in inbox.inputs {
             let what = self.apply(i);
@@ -714,8 +789,19 @@ impl<C: NodeClock> Node<C> {
         self.finish()
     }
 
-    /// Finishes every sink, returning the errors.
+    /// Finishes every sink, returning the errors; logs what the counted inputs came to.
     pub fn finish(&mut self) -> Vec<SinkError> {
+        let c = &self.status.inputs;
+        if !c.accepted.is_empty() || c.dropped > 0 {
+            log::info!(
+                "inputs: {} accepted, {} rejected, {} lost before the node read them (accepted {:?}; lost {:?})",
+                c.accepted.values().sum::<u64>(),
+                self.status.rejected_inputs,
+                c.dropped,
+                c.accepted,
+                c.dropped_by_reason,
+            );
+        }
         self.sinks
             .iter_mut()
             .filter_map(|s| s.finish().err())
