@@ -7,5 +7,6 @@ pub mod iox2_notes;
 pub mod mcap;
 pub mod replay;
 pub mod ros2;
+pub mod ros2_inputs;
 pub mod ros2_notes;
 pub mod web;

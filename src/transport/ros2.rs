@@ -20,10 +20,11 @@ use std::sync::mpsc;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
     Context, MessageTypeName, Name, Node as RosNode, NodeName, NodeOptions as RosNodeOptions,
-    ParameterValue, Publisher, QosProfile, Server, ServiceMapping, ServiceTypeName, Subscription,
+    ParameterValue, Publisher, QosProfile, Server, ServiceMapping, ServiceTypeName,
     qos::{Durability, History, Reliability, WhenFull},
 };
 
+use super::ros2_inputs::CountedSubscription;
 use crate::config::node::{DiscoveryRange, NodeConfig};
 use crate::frame::Frame;
 use crate::msgs::{self, *};
@@ -413,8 +414,8 @@ impl Ros2Republisher {
 pub struct Ros2Sink {
     node: RosNode,
     outputs: Ros2Outputs,
-    pump: Subscription<PumpCommand>,
-    note: Subscription<Note>,
+    pump: CountedSubscription<PumpCommand>,
+    note: CountedSubscription<Note>,
     services: Vec<(ServiceKind, Server<TriggerRequest, TriggerResponse>)>,
     params: mpsc::Receiver<Result<Input, Rejection>>,
     frame_id: String,
@@ -526,8 +527,8 @@ impl Ros2Sink {
             }};
         }
         let outputs = Ros2Outputs::create(&mut node, &OutputTopics::for_node(config), r.depth)?;
-        let pump = subscription!(PumpCommand, r.resolve(&format!("{topic_prefix}/pump")));
-        let note = subscription!(Note, r.resolve(&format!("{topic_prefix}/note")));
+        let pump = subscription!(PumpCommand, r.resolve(&format!("{topic_prefix}/pump"))).into();
+        let note = subscription!(Note, r.resolve(&format!("{topic_prefix}/note"))).into();
 
         let service_qos = QosProfile::publisher_default()
             .history(History::KeepLast { depth: 10 })
@@ -696,28 +697,13 @@ impl Sink for Ros2Sink {
 
     fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
         let pump_src = format!("{}/pump", self.topic_prefix);
-        loop {
-            match self.pump.take() {
-                Ok(Some((m, _))) => inbox.offer(inputs::validate_pump(
-                    &pump_src,
-                    m.mode as u32,
-                    m.speed,
-                    m.jitter,
-                )),
-                Ok(None) => break,
-                Err(e) => inbox.reject(Rejection::new(&pump_src, format!("malformed: {e:?}"))),
-            }
-        }
+        self.pump.poll(inbox, &pump_src, |src, m| {
+            inputs::validate_pump(src, m.mode as u32, m.speed, m.jitter)
+        });
         let note_src = format!("{}/note", self.topic_prefix);
-        loop {
-            match self.note.take() {
-                Ok(Some((m, _))) => inbox.offer(inputs::validate_note(
-                    &note_src, m.pitch, m.loudness, m.duration,
-                )),
-                Ok(None) => break,
-                Err(e) => inbox.reject(Rejection::new(&note_src, format!("malformed: {e:?}"))),
-            }
-        }
+        self.note.poll(inbox, &note_src, |src, m| {
+            inputs::validate_note(src, m.pitch, m.loudness, m.duration)
+        });
         while let Ok(p) = self.params.try_recv() {
             inbox.offer(p);
         }

@@ -157,3 +157,82 @@ def test_a_pipelined_parameter_flood_is_answered(start_node, ros):
     assert answered == 1000
     assert all(len(f.result().values) == 1 for f in futures)
     assert node.stop() == 0
+
+
+def loop_values(diags):
+    """The key/values of the newest `fountain: loop` status on /diagnostics."""
+    for array in reversed(diags):
+        for status in array.status:
+            if status.name == "fountain: loop":
+                return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+def input_counts(values, source):
+    """(accepted, rejected, dropped) of `source` in a `fountain: loop` status."""
+    accepted = int(values.get(f"accepted {source}", 0))
+    rejected = sum(int(v) for k, v in values.items() if k.startswith(f"rejected {source}: "))
+    dropped = sum(int(v) for k, v in values.items() if k.startswith(f"dropped {source}: "))
+    return accepted, rejected, dropped
+
+
+def test_a_dds_flood_is_accounted_for(start_node, ros):
+    """Issue 17: the node's keep-last 10 pump and note subscriptions overwrite what it has
+    not read when a writer outruns it, and DDS says nothing of it. The node now counts
+    each writer's sequence-number gaps: accepted + rejected + dropped on /diagnostics is
+    what rclpy sent, exactly (from the first sample the node took from the writer)."""
+    import math
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from fountain_msgs.msg import Note, PumpCommand
+
+    node = start_node("--as-fast-as-possible")
+    diags = ros.collect(DiagnosticArray, "/diagnostics")
+    pump = ros.node.create_publisher(PumpCommand, "/fountain/pump", 10)
+    note = ros.node.create_publisher(Note, "/fountain/note", 10)
+    ros.spin_until(
+        lambda: pump.get_subscription_count() and note.get_subscription_count(),
+        what="the node's subscriptions",
+    )
+    # The first sample the node takes from a writer sets where it counts from (a volatile
+    # subscription never sees what was sent before it matched).
+    pump.publish(PumpCommand(mode=PumpCommand.MODE_MANUAL, speed=math.nan))
+    note.publish(Note(pitch=300.0, loudness=1.0))
+    sources = ["/fountain/pump", "/fountain/note"]
+    ros.spin_until(
+        lambda: all(sum(input_counts(loop_values(diags), s)) == 1 for s in sources),
+        timeout=30.0,
+        what="the first samples counted",
+    )
+    sent = {s: 1 for s in sources}
+    for i in range(5000):
+        bad = i % 2 == 1
+        pump.publish(
+            PumpCommand(mode=PumpCommand.MODE_MANUAL, speed=math.nan if bad else 1.0 + i * 1e-4)
+        )
+        note.publish(Note(pitch=300.0 if bad else 60.0, loudness=1.0))
+        sent["/fountain/pump"] += 1
+        sent["/fountain/note"] += 1
+    # Reliable: every sample is taken by the node or skipped, in the end.
+    try:
+        ros.spin_until(
+            lambda: all(sum(input_counts(loop_values(diags), s)) == sent[s] for s in sources),
+            timeout=60.0,
+            what="every sample sent accounted for",
+        )
+    finally:
+        values = loop_values(diags)
+        for s in sources:
+            a, r, d = input_counts(values, s)
+            print(f"DDS flood {s}: {sent[s]} sent, {a} accepted, {r} rejected, {d} dropped")
+    for s in sources:
+        a, r, d = input_counts(values, s)
+        assert d > 0, f"{s}: the flood outran the node, but no loss was counted: {values}"
+        assert a > 0 and r > 0, values
+        assert a + r + d == sent[s], values
+    assert int(values["dropped_inputs"]) == sum(input_counts(values, s)[2] for s in sources)
+    assert node.proc.poll() is None, node.output()[-3000:]
+    assert node.stop() == 0, node.output()[-3000:]
+    out = node.output()
+    assert "panicked" not in out
+    assert "on /fountain/pump lost before the node read them (sequence gap" in out, out[-3000:]

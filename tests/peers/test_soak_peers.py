@@ -2,7 +2,8 @@
 (Fast DDS) peers attach, read and go away, every other one killed with SIGKILL, and a
 flooder sends invalid pump commands, notes and parameter sets and asks for 40 parameters
 at a time (fragmented replies). Prints the figures (steps, node RSS at start and end,
-invalid inputs sent and rejected, samples dropped, readers killed, calls answered);
+invalid inputs sent, rejected and lost before the node read them, samples dropped for
+full readers, readers killed, calls answered);
 memory must stay flat and the node must finish its steps and exit 0.
 
 CI budget: 2,000 steps (about a minute). The issue's soak:
@@ -140,6 +141,11 @@ def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ro
     steps, rejected = int(m.group(1)), int(m.group(2))
     d = re.search(r"(\d+) samples dropped for full readers", out)
     dropped = int(d.group(1)) if d else None
+    # What the node counted of its pump and note inputs (issue 17): accepted, rejected,
+    # and lost before it read them (the gaps in each writer's sequence numbers).
+    c = re.search(r"inputs: (\d+) accepted, (\d+) rejected, (\d+) lost before the node read them", out)
+    assert c, out[-3000:]
+    accepted, _, lost = map(int, c.groups())
     assert rss, "no RSS sample: the node finished within its first second"
     start = [mb for step, mb in rss if step >= STEPS // 10] or [rss[-1][1]]
     half = [mb for step, mb in rss if step >= STEPS // 2] or [rss[-1][1]]
@@ -153,8 +159,15 @@ def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ro
         "sent_invalid": sent,
         "rejected": rejected,
         # Invalid pump commands and notes that never reached the node: the node's
-        # subscriptions keep the last 10 unread, the flood outruns them.
-        "overwritten_before_read": sent["pump"] + sent["note"] - rejected,
+        # subscriptions keep the last 10 unread, the flood outruns them. Counted by the
+        # node now (before issue 17's counters only this difference could be given).
+        "accepted": accepted,
+        "lost_before_read": lost,
+        # Pump commands and notes neither rejected nor counted lost: those a writer sent
+        # before the node's first take of it (that take sets where counting starts), and
+        # those sent after the node's last poll (the flood stops when it sees the node
+        # exit). The refused parameter sets are answered, not counted as inputs.
+        "unaccounted": sent["pump"] + sent["note"] - rejected - lost,
         "dropped_for_full_readers": dropped,
         "readers": readers,
         "calls_answered": answered,
@@ -164,7 +177,11 @@ def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ro
     assert steps == STEPS
     assert readers["killed"] >= 2 and readers["exited"] >= 1, figures
     assert rejected > 0 and answered > 0 and refused > 0, figures
-    # Every invalid input that reached the node was refused (queues may drop some).
-    assert rejected <= sent["pump"] + sent["note"] + sent["parameter"], figures
+    # Every invalid input that reached the node was refused, and the ones the queues
+    # overwrote are counted: together they are what was sent, but for the "unaccounted"
+    # ones above (698 of 659,800 in a 2,000-step run).
+    total = sent["pump"] + sent["note"]
+    assert accepted == 0 and lost > 0, figures
+    assert 0 <= figures["unaccounted"] <= max(2000, total // 100), figures
     assert rss[-1][1] - half[0] < RSS_HALF_SLACK_MB, figures
     assert rss[-1][1] - start[0] < RSS_SLACK_MB, figures
