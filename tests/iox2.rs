@@ -13,7 +13,8 @@ use fountain::music::{self, NoteSink};
 use fountain::node::{MockClock, Node, NodeOptions};
 use fountain::sim::World;
 use fountain::transport::iox2::{
-    Density, FrameHeader, Iox2Sink, LAYOUT_VERSION, Note, PumpCommand, ServiceNames,
+    Density, FrameHeader, InputHeader, InputPublisher, Iox2Sink, LAYOUT_VERSION, Note, PumpCommand,
+    ServiceNames, note_service, pump_service,
 };
 use fountain::transport::iox2_notes::Iox2NoteSink;
 use iceoryx2::prelude::*;
@@ -136,22 +137,9 @@ fn pump_commands_are_validated_by_the_node() {
     let names = ServiceNames::new(&p);
     let mut node = node_with_sink(&p);
     let peer = iox2_node();
-    let pump = peer
-        .service_builder(&ServiceName::new(&names.pump).unwrap())
-        .publish_subscribe::<PumpCommand>()
-        .open()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let note = peer
-        .service_builder(&ServiceName::new(&names.note).unwrap())
-        .publish_subscribe::<Note>()
-        .open()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
+    let c = config(&p).iox2;
+    let mut pump = InputPublisher::create(&pump_service(&peer, &names.pump, &c).unwrap()).unwrap();
+    let mut note = InputPublisher::create(&note_service(&peer, &names.note, &c).unwrap()).unwrap();
     let density = density_subscriber(&peer, &names);
     let cmd = |mode, speed| PumpCommand {
         mode,
@@ -159,16 +147,16 @@ fn pump_commands_are_validated_by_the_node() {
         jitter: 0.0,
         reserved: 0,
     };
-    pump.send_copy(cmd(1, 2.5)).unwrap();
+    pump.send(cmd(1, 2.5)).unwrap();
     assert!(node.turn());
     let d = *density.receive().unwrap().unwrap().payload();
     assert_eq!((d.pump_speed, d.rejected_inputs), (2.5, 0));
 
     // Invalid: a NaN speed, an unknown mode, a pitch above 127. Refused and counted;
     // the pump holds.
-    pump.send_copy(cmd(1, f32::NAN)).unwrap();
-    pump.send_copy(cmd(9, 1.0)).unwrap();
-    note.send_copy(Note {
+    pump.send(cmd(1, f32::NAN)).unwrap();
+    pump.send(cmd(9, 1.0)).unwrap();
+    note.send(Note {
         pitch: 300.0,
         loudness: 1.0,
         ..Default::default()
@@ -181,7 +169,7 @@ fn pump_commands_are_validated_by_the_node() {
     assert_eq!(node.world().pump().speed, 2.5);
 
     // A valid one after them still applies.
-    pump.send_copy(cmd(1, 3.75)).unwrap();
+    pump.send(cmd(1, 3.75)).unwrap();
     assert!(node.turn());
     let d = *density.receive().unwrap().unwrap().payload();
     assert_eq!((d.pump_speed, d.rejected_inputs), (3.75, 3));
@@ -287,4 +275,183 @@ fn notes_with_a_bad_prefix_or_transport_fail_clearly() {
     let err = run(&["--transport", "pigeon"]);
     assert!(err.contains("pigeon") && err.contains("iox2"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn cmd(mode: u32, speed: f32) -> PumpCommand {
+    PumpCommand {
+        mode,
+        speed,
+        jitter: 0.0,
+        reserved: 0,
+    }
+}
+
+/// What the node counted for `source`: (accepted, rejected, dropped).
+fn counts(node: &Node<MockClock>, source: &str) -> (u64, u64, u64) {
+    let st = node.status();
+    let rejected = st
+        .rejected_by_reason
+        .iter()
+        .filter(|(k, _)| k.starts_with(&format!("{source}: ")))
+        .map(|(_, n)| *n as u64)
+        .sum();
+    let dropped = st
+        .inputs
+        .dropped_by_reason
+        .get(&format!("{source}: queue overflow"));
+    (
+        st.inputs.accepted.get(source).copied().unwrap_or(0),
+        rejected,
+        dropped.copied().unwrap_or(0),
+    )
+}
+
+#[test]
+fn a_flood_is_accounted_for_exactly_accepted_rejected_and_dropped() {
+    // Before issue 17's counters, the samples beyond the node's 16-sample queue were
+    // lost without a trace: only accepted + rejected could be seen, far below what was
+    // sent. Now each publisher's sequence numbers give the gaps, and the three add up.
+    let p = prefix("flood");
+    let names = ServiceNames::new(&p);
+    let mut node = node_with_sink(&p);
+    let peer = iox2_node();
+    let c = config(&p).iox2;
+    let pump_factory = pump_service(&peer, &names.pump, &c).unwrap();
+    let note_factory = note_service(&peer, &names.note, &c).unwrap();
+    let mut sent_pump = 0;
+    let mut sent_note = 0;
+    // Two pump publishers one after the other (the first goes away with nothing
+    // unread), and one note publisher, each sending 100 samples between two polls.
+    for round in 0..2 {
+        let mut pump = InputPublisher::create(&pump_factory).unwrap();
+        let mut note = InputPublisher::create(&note_factory).unwrap();
+        for burst in 0..5 {
+            for i in 0..100 {
+                // Every third one invalid (a NaN speed, a pitch above 127).
+                let bad = i % 3 == 0;
+                pump.send(cmd(1, if bad { f32::NAN } else { 1.0 + i as f32 * 0.01 }))
+                    .unwrap();
+                note.send(Note {
+                    pitch: if bad { 300.0 } else { 60.0 },
+                    loudness: 1.0,
+                    ..Default::default()
+                })
+                .unwrap();
+            }
+            sent_pump += 100;
+            sent_note += 100;
+            assert!(node.turn(), "round {round}, burst {burst}");
+        }
+        assert!(node.turn());
+    }
+    for (source, sent) in [(&names.pump, sent_pump), (&names.note, sent_note)] {
+        let (accepted, rejected, dropped) = counts(&node, source);
+        println!(
+            "{source}: {sent} sent, {accepted} accepted, {rejected} rejected, {dropped} dropped"
+        );
+        assert_eq!(accepted + rejected + dropped, sent, "{source}");
+        // Each poll reads at most the 16 queued: 16 a burst of 100.
+        assert_eq!(accepted + rejected, 10 * 16, "{source}");
+        assert_eq!(dropped, sent - 160, "{source}");
+    }
+    let st = node.status();
+    assert_eq!(st.inputs.dropped, (sent_pump - 160) + (sent_note - 160));
+    // /diagnostics carries them.
+    let d = fountain::transport::ros2::diagnostics_message(
+        node.frame(),
+        st,
+        0.0,
+        fountain::msgs::Header::default(),
+    );
+    let loop_status = d
+        .status
+        .iter()
+        .find(|s| s.name == "fountain: loop")
+        .unwrap();
+    let value = |k: &str| {
+        let kv = loop_status.values.iter().find(|kv| kv.key == k);
+        kv.map(|kv| kv.value.clone())
+            .unwrap_or_else(|| panic!("no {k} in {:?}", loop_status.values))
+    };
+    assert_eq!(value("dropped_inputs"), st.inputs.dropped.to_string());
+    assert_eq!(
+        value(&format!("dropped {}: queue overflow", names.pump)),
+        (sent_pump - 160).to_string()
+    );
+    assert_eq!(
+        value(&format!("accepted {}", names.note)),
+        counts(&node, &names.note).0.to_string()
+    );
+}
+
+#[test]
+fn samples_out_of_sequence_or_of_another_layout_version_are_refused() {
+    let p = prefix("sequence");
+    let names = ServiceNames::new(&p);
+    let mut node = node_with_sink(&p);
+    let peer = iox2_node();
+    let factory = pump_service(&peer, &names.pump, &config(&p).iox2).unwrap();
+    let publisher = factory.publisher_builder().create().unwrap();
+    let send = |header: InputHeader, speed: f32| {
+        let mut s = publisher.loan_uninit().unwrap();
+        *s.user_header_mut() = header;
+        s.write_payload(cmd(1, speed)).send().unwrap();
+    };
+    send(InputHeader::new(5), 2.0); // 0..=4 lost
+    send(InputHeader::new(5), 2.5); // a repeat
+    send(InputHeader::new(3), 2.5); // goes back
+    send(
+        InputHeader {
+            layout_version: 1,
+            ..InputHeader::new(6)
+        },
+        2.5,
+    );
+    send(InputHeader::new(u64::MAX), 3.0); // a lie: counted as lost, never a panic
+    assert!(node.turn());
+    let st = node.status();
+    let reasons: Vec<_> = st.rejected_by_reason.keys().cloned().collect();
+    assert_eq!(
+        st.rejected_by_reason
+            .get(&format!("{}: out of sequence", names.pump)),
+        Some(&2),
+        "{reasons:?}"
+    );
+    assert_eq!(
+        st.rejected_by_reason
+            .get(&format!("{}: layout version", names.pump)),
+        Some(&1),
+        "{reasons:?}"
+    );
+    assert_eq!(st.inputs.accepted.get(&names.pump), Some(&2));
+    assert_eq!(st.inputs.dropped, 5 + (u64::MAX - 6));
+    assert_eq!(node.world().pump().speed, 3.0);
+}
+
+#[test]
+fn a_peer_with_the_old_input_layout_is_refused_with_the_reason() {
+    // Layout 1 had no user header on pump and note: iceoryx2 refuses to match the two.
+    let p = prefix("old_layout");
+    let names = ServiceNames::new(&p);
+    let _node = node_with_sink(&p);
+    let peer = iox2_node();
+    let old = peer
+        .service_builder(&ServiceName::new(&names.pump).unwrap())
+        .publish_subscribe::<PumpCommand>()
+        .open();
+    assert!(old.is_err(), "an old-layout peer opened the pump service");
+    // An old peer that made the service first: the node says why it cannot start.
+    let p = prefix("old_layout_first");
+    let names = ServiceNames::new(&p);
+    let _old = peer
+        .service_builder(&ServiceName::new(&names.note).unwrap())
+        .publish_subscribe::<Note>()
+        .open_or_create()
+        .unwrap();
+    let e = Iox2Sink::create(&config(&p), &small_world()).unwrap_err();
+    let e = e.to_string();
+    assert!(
+        e.contains("FountainInputHeader") && e.contains(&names.note),
+        "{e}"
+    );
 }

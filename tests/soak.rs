@@ -2,8 +2,9 @@
 //! steps (default 2,000 in CI; the issue's soak is `FOUNTAIN_SOAK_STEPS=100000 cargo
 //! nextest run --test soak --no-capture`) while peers attach, read and go away, and a
 //! flooder sends invalid pump commands and notes as fast as it can. Memory must stay
-//! flat; every invalid input that reaches the node is refused and counted; the figures
-//! are printed (steps, RSS at start and end, sent, rejected and dropped inputs).
+//! flat; every invalid input that reaches the node is refused and counted, every one lost
+//! in a full queue is counted as dropped (from the publishers' sequence numbers); the
+//! figures are printed (steps, RSS at start and end, sent, rejected and dropped inputs).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -13,7 +14,10 @@ use fountain::config::NodeConfig;
 use fountain::config::node::PacingConfig;
 use fountain::node::{MockClock, Node, NodeOptions};
 use fountain::sim::World;
-use fountain::transport::iox2::{Density, Iox2Sink, Note, PumpCommand, ServiceNames};
+use fountain::transport::iox2::{
+    Density, INPUT_BUFFER, InputPublisher, Iox2Sink, Note, PumpCommand, ServiceNames, note_service,
+    pump_service,
+};
 use iceoryx2::prelude::*;
 
 fn rss_kb() -> u64 {
@@ -88,27 +92,23 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
         })
     };
     // A flooder of invalid inputs (a new publisher every round: writers come and go too).
+    let publishers = Arc::new(AtomicU64::new(0));
     let flooder = {
-        let (stop, names, sent) = (stop.clone(), names.clone(), sent.clone());
+        let (stop, names, sent, publishers) = (
+            stop.clone(),
+            names.clone(),
+            sent.clone(),
+            publishers.clone(),
+        );
+        let iox2 = config.iox2.clone();
         std::thread::spawn(move || {
             let n = peer_node();
+            let pump_service = pump_service(&n, &names.pump, &iox2).unwrap();
+            let note_service = note_service(&n, &names.note, &iox2).unwrap();
             while !stop.load(Ordering::Relaxed) {
-                let pump = n
-                    .service_builder(&ServiceName::new(&names.pump).unwrap())
-                    .publish_subscribe::<PumpCommand>()
-                    .open()
-                    .unwrap()
-                    .publisher_builder()
-                    .create()
-                    .unwrap();
-                let note = n
-                    .service_builder(&ServiceName::new(&names.note).unwrap())
-                    .publish_subscribe::<Note>()
-                    .open()
-                    .unwrap()
-                    .publisher_builder()
-                    .create()
-                    .unwrap();
+                let mut pump = InputPublisher::create(&pump_service).unwrap();
+                let mut note = InputPublisher::create(&note_service).unwrap();
+                publishers.fetch_add(2, Ordering::Relaxed);
                 for i in 0..50 {
                     let bad = PumpCommand {
                         mode: 1,
@@ -116,7 +116,10 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
                         jitter: i as f32,
                         reserved: 0,
                     };
-                    if pump.send_copy(bad).is_ok() {
+                    // Sent to the node: a publisher that comes while the node's
+                    // connections are all taken by ones it has not seen go yet sends
+                    // to nobody (iceoryx2 logs "Unable to establish connection").
+                    if pump.send(bad) == Ok(1) {
                         sent.fetch_add(1, Ordering::Relaxed);
                     }
                     let bad = Note {
@@ -124,7 +127,7 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
                         loudness: 1.0,
                         ..Default::default()
                     };
-                    if note.send_copy(bad).is_ok() {
+                    if note.send(bad) == Ok(1) {
                         sent.fetch_add(1, Ordering::Relaxed);
                     }
                 }
@@ -136,13 +139,18 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
     let total = steps();
     let warmup = (total / 10).max(100);
     let mut rss_start = 0;
+    let mut rss_peak = 0;
     for s in 0..total {
         assert!(node.turn());
         if s + 1 == warmup {
             rss_start = rss_kb();
         }
+        if s % 1000 == 0 {
+            rss_peak = rss_peak.max(rss_kb());
+        }
     }
     let rss_end = rss_kb();
+    rss_peak = rss_peak.max(rss_end);
     stop.store(true, Ordering::Relaxed);
     readers.join().unwrap();
     flooder.join().unwrap();
@@ -151,17 +159,36 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
     let st = node.status();
     let sent = sent.load(Ordering::Relaxed);
     let rejected = st.rejected_inputs as u64;
+    let accepted: u64 = st.inputs.accepted.values().sum();
+    let dropped = st.inputs.dropped;
+    let publishers = publishers.load(Ordering::Relaxed);
+    let unaccounted = sent - (accepted + rejected + dropped).min(sent);
     println!(
-        "soak: {} steps; RSS {rss_start} kB after {warmup} steps, {rss_end} kB at the end; \
-         {} readers attached and left; {sent} invalid inputs sent, {rejected} rejected, \
-         {} dropped by full queues (sent − rejected); by reason: {:?}",
+        "soak: {} steps; RSS {rss_start} kB after {warmup} steps, {rss_end} kB at the end, \
+         {rss_peak} kB at most; {} readers attached and left; {sent} invalid inputs sent by \
+         {publishers} publishers, {accepted} accepted, {rejected} rejected, {dropped} dropped \
+         by full queues, {unaccounted} unaccounted (queued when their publisher left); \
+         rejected by reason: {:?}; dropped by reason: {:?}",
         st.steps_taken,
         attached.load(Ordering::Relaxed),
-        sent.saturating_sub(rejected),
-        st.rejected_by_reason
+        st.rejected_by_reason,
+        st.inputs.dropped_by_reason,
     );
     assert_eq!(st.steps_taken, total + 1);
     assert!(rejected > 0 && rejected <= sent, "{rejected} of {sent}");
+    assert_eq!(accepted, 0, "every input sent was invalid");
+    // The queues overflowed, and that is counted now (before issue 17's counters it was
+    // counted nowhere: 721,442 of 1,007,600 in a 10⁵-step run). What a publisher still
+    // had queued when it went away is lost uncounted: at most a queue per publisher.
+    assert!(dropped > 0, "no drop counted");
+    assert!(
+        accepted + rejected + dropped <= sent,
+        "{accepted} + {rejected} + {dropped} > {sent}"
+    );
+    assert!(
+        unaccounted <= publishers * INPUT_BUFFER as u64,
+        "{unaccounted} unaccounted, more than {INPUT_BUFFER} for each of {publishers} publishers"
+    );
     assert!(attached.load(Ordering::Relaxed) > 0);
     assert_eq!(
         node.world().pump().speed,

@@ -8,9 +8,22 @@
 //! - `P/density`: publish-subscribe, one [`Density`] per step.
 //! - `P/frame_ready`: event; notified after both samples of a step are sent, so a
 //!   reader blocks on a WaitSet (or listener) instead of polling.
-//! - `P/pump` ([`PumpCommand`]) and `P/note` ([`Note`]): publish-subscribe inputs
-//!   (`fountain notes --transport iox2` publishes on `P/note`:
-//!   [`Iox2NoteSink`](super::iox2_notes::Iox2NoteSink)).
+//! - `P/pump` ([`PumpCommand`]) and `P/note` ([`Note`]): publish-subscribe inputs, each
+//!   sample with an [`InputHeader`] user header (`fountain notes --transport iox2`
+//!   publishes on `P/note`: [`Iox2NoteSink`](super::iox2_notes::Iox2NoteSink); send with
+//!   [`InputPublisher`]).
+//!
+//! Inputs lost before the node reads them are counted: the node's queue for each input
+//! holds 16 samples and, when a publisher outruns it, iceoryx2 drops the oldest (safe
+//! overflow) without telling anyone (0.10 has no counter for it). So every input sample
+//! carries its publisher's sequence number ([`InputHeader::sequence`]: 0 for the first
+//! sample a publisher sends, one more for each after), and the gap between two samples
+//! the node reads from one publisher is what that publisher lost in between. They are
+//! counted per input as `queue overflow` (`Status::inputs`, `/diagnostics`). A publisher
+//! that was already there when the node subscribed may have sent before it, so for such
+//! a publisher counting starts at the first sample the node reads; the samples a
+//! publisher still had queued when it went away are lost uncounted (at most 16 a
+//! publisher). A sample whose number repeats or goes back is refused (`out of sequence`).
 //!
 //! A slow reader never blocks the node: the output services use safe overflow, so a
 //! reader whose queue is full loses its oldest frame. `FrameHeader::step` increases by
@@ -30,14 +43,24 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
+use std::collections::BTreeSet;
+
+use iceoryx2::identifiers::UniquePublisherId;
+
 use crate::config::NodeConfig;
 use crate::config::node::Iox2Config;
 use crate::frame::{Frame, Particle};
-use crate::node::{Inbox, Sink, SinkError, Status, inputs};
+use crate::node::inputs::{OutOfSequence, SequenceGaps};
+use crate::node::{Inbox, Input, Rejection, Sink, SinkError, Status, inputs};
 use crate::sim::{StepDiagnostics, World};
 
-/// Version of the payload layouts below; bumped on any change to them.
-pub const LAYOUT_VERSION: u32 = 1;
+/// Version of the layouts below; bumped on any change to them. 2: pump and note samples
+/// carry an [`InputHeader`] (and [`Density`] is its 80-byte layout, which shipped under
+/// version 1).
+pub const LAYOUT_VERSION: u32 = 2;
+
+/// Capacity of the node's queue for each input service, samples.
+pub const INPUT_BUFFER: usize = 16;
 
 /// How often the adapter looks for dead nodes to clean up.
 const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
@@ -106,6 +129,34 @@ pub struct Density {
     pub reserved: u32,
 }
 
+/// User header of every `pump` and `note` sample (layout 2; 16 bytes). A service opened
+/// without it (the layout before version 2) is refused by iceoryx2 as
+/// `IncompatibleTypes`, on the peer's side or, when the peer made the service first, on
+/// the node's (which then says why).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("FountainInputHeader")]
+pub struct InputHeader {
+    /// Samples this publisher sent on this service before this one: 0 for its first, one
+    /// more for each after. The node counts the gaps as inputs lost.
+    pub sequence: u64,
+    /// [`LAYOUT_VERSION`]; a sample with another one is refused.
+    pub layout_version: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+impl InputHeader {
+    /// The header of a publisher's `sequence`-th sample.
+    pub fn new(sequence: u64) -> Self {
+        Self {
+            sequence,
+            layout_version: LAYOUT_VERSION,
+            reserved: 0,
+        }
+    }
+}
+
 /// A pump command on `pump`: same meaning as `fountain_msgs/PumpCommand`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
@@ -170,6 +221,7 @@ const _: () = {
     assert!(size_of::<Density>() == 80);
     assert!(size_of::<PumpCommand>() == 16);
     assert!(size_of::<Note>() == 24);
+    assert!(size_of::<InputHeader>() == 16);
 };
 
 /// The adapter could not start.
@@ -223,21 +275,196 @@ fn service_name(s: &str) -> Result<ServiceName, Iox2Error> {
     ServiceName::new(s).map_err(|e| err(format!("use service name {s:?}"))(&e))
 }
 
-/// Opens (or creates) the note input service `name` with the node's settings, so the
-/// node and a note publisher ([`Iox2NoteSink`](super::iox2_notes::Iox2NoteSink)) agree
-/// on it whichever comes first.
+/// Opens (or creates) an input service `name` (`pump` or `note`) with the node's
+/// settings, so the node and a publisher agree on it whichever comes first.
+pub fn input_service<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    config: &Iox2Config,
+) -> Result<PubSubFactory<ipc::Service, T, InputHeader>, Iox2Error> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .user_header::<InputHeader>()
+        .max_publishers(config.max_writers)
+        .subscriber_max_buffer_size(INPUT_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| {
+            let detail = format!("{e:?}");
+            let hint = if detail.contains("Incompatible") {
+                format!(
+                    " (a peer made {name} with another layout: since layout {LAYOUT_VERSION} every \
+                     input sample carries a FountainInputHeader user header; update the peer)"
+                )
+            } else {
+                String::new()
+            };
+            Iox2Error {
+                what: format!("open service {name}"),
+                detail: detail + &hint,
+            }
+        })
+}
+
+/// Opens (or creates) the note input service `name` with the node's settings.
 pub fn note_service(
     node: &Node<ipc::Service>,
     name: &str,
     config: &Iox2Config,
-) -> Result<PubSubFactory<ipc::Service, Note, ()>, Iox2Error> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<Note>()
-        .max_publishers(config.max_writers)
-        .subscriber_max_buffer_size(16)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| err(format!("open service {name}"))(&e))
+) -> Result<PubSubFactory<ipc::Service, Note, InputHeader>, Iox2Error> {
+    input_service(node, name, config)
+}
+
+/// Opens (or creates) the pump input service `name` with the node's settings.
+pub fn pump_service(
+    node: &Node<ipc::Service>,
+    name: &str,
+    config: &Iox2Config,
+) -> Result<PubSubFactory<ipc::Service, PumpCommand, InputHeader>, Iox2Error> {
+    input_service(node, name, config)
+}
+
+/// A publisher of an input (`PumpCommand` on `pump`, `Note` on `note`) that numbers its
+/// samples as the node counts them ([`InputHeader::sequence`]).
+pub struct InputPublisher<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, InputHeader>,
+    sent: u64,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> InputPublisher<T> {
+    /// A publisher on `factory`'s service.
+    pub fn create(factory: &PubSubFactory<ipc::Service, T, InputHeader>) -> Result<Self, String> {
+        let publisher = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| format!("{e:?}"))?;
+        Ok(Self { publisher, sent: 0 })
+    }
+
+    /// Sends `payload` as the next sample; returns to how many subscribers it went (0
+    /// when none is connected: the node not there yet, or its connections all taken).
+    /// A sample that could not be sent takes no number.
+    pub fn send(&mut self, payload: T) -> Result<usize, String> {
+        let mut sample = self.publisher.loan_uninit().map_err(|e| format!("{e:?}"))?;
+        *sample.user_header_mut() = InputHeader::new(self.sent);
+        let receivers = sample
+            .write_payload(payload)
+            .send()
+            .map_err(|e| format!("{e:?}"))?;
+        self.sent += 1;
+        Ok(receivers)
+    }
+
+    /// Samples sent.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+}
+
+/// The node's end of an input service: its subscriber, and the sequence numbers of
+/// each publisher, for the inputs lost before the node read them.
+struct InputPort<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    source: String,
+    factory: PubSubFactory<ipc::Service, T, InputHeader>,
+    subscriber: Subscriber<ipc::Service, T, InputHeader>,
+    gaps: SequenceGaps<UniquePublisherId>,
+    /// Publishers already there when the node subscribed (they may have sent before).
+    earlier: BTreeSet<UniquePublisherId>,
+    /// When the publishers that went away were last forgotten.
+    last_forget: Instant,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> InputPort<T> {
+    fn open(
+        factory: PubSubFactory<ipc::Service, T, InputHeader>,
+        source: &str,
+    ) -> Result<Self, Iox2Error> {
+        let subscriber = factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err(format!("subscribe to {source}"))(&e))?;
+        let mut port = Self {
+            source: source.to_string(),
+            factory,
+            subscriber,
+            gaps: SequenceGaps::default(),
+            earlier: BTreeSet::new(),
+            last_forget: Instant::now(),
+        };
+        port.earlier = port.publishers();
+        Ok(port)
+    }
+
+    fn publishers(&self) -> BTreeSet<UniquePublisherId> {
+        let mut ids = BTreeSet::new();
+        self.factory.dynamic_config().list_publishers(|p| {
+            ids.insert(p.publisher_id);
+            CallbackProgression::Continue
+        });
+        ids
+    }
+
+    /// Forgets the publishers that went away (iceoryx2 drops their unread samples; one
+    /// still taken after this starts counting where it is, see `poll`).
+    fn forget_gone(&mut self) {
+        let live = self.publishers();
+        self.gaps.retain(|id| live.contains(id));
+        self.earlier.retain(|id| live.contains(id));
+    }
+
+    /// Takes every queued sample: counts the ones lost before each, and offers each to
+    /// `validate`.
+    fn poll(&mut self, inbox: &mut Inbox, validate: impl Fn(&str, &T) -> Result<Input, Rejection>) {
+        if self.last_forget.elapsed() >= CLEANUP_PERIOD {
+            self.last_forget = Instant::now();
+            self.forget_gone();
+        }
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(s)) => {
+                    let header = *s.user_header();
+                    let payload = *s.payload();
+                    let publisher = s.header().publisher_id();
+                    drop(s);
+                    if header.layout_version != LAYOUT_VERSION {
+                        inbox.reject(Rejection::new(
+                            &self.source,
+                            format!(
+                                "layout version {} (this node reads version {LAYOUT_VERSION})",
+                                header.layout_version
+                            ),
+                        ));
+                        continue;
+                    }
+                    // A publisher first heard from now is counted from its first
+                    // sample when it came after the node subscribed (every sample it
+                    // sent was queued for the node) and is still there: one that went
+                    // away may have been forgotten already, and counting it again from 0
+                    // would count its read samples as lost.
+                    let new = !self.gaps.knows(&publisher);
+                    let from_start = new
+                        && !self.earlier.contains(&publisher)
+                        && self.publishers().contains(&publisher);
+                    let first = from_start.then_some(0);
+                    match self.gaps.observe(&publisher, header.sequence, first) {
+                        Ok(lost) => {
+                            inbox.dropped(&self.source, "queue overflow", lost);
+                            inbox.offer_counted(&self.source, validate(&self.source, &payload));
+                        }
+                        Err(OutOfSequence(got, next)) => inbox.reject(Rejection::new(
+                            &self.source,
+                            format!("out of sequence: {got} where {next} or later was due"),
+                        )),
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    log::warn!("iceoryx2: receive on {}: {e:?}", self.source);
+                    break;
+                }
+            }
+        }
+    }
 }
 
 /// Removes the stale resources of every dead iceoryx2 node (of any process) this
@@ -443,8 +670,8 @@ impl Iox2Republisher {
 pub struct Iox2Sink {
     names: ServiceNames,
     outputs: Iox2Outputs,
-    pump: Subscriber<ipc::Service, PumpCommand, ()>,
-    note: Subscriber<ipc::Service, Note, ()>,
+    pump: InputPort<PumpCommand>,
+    note: InputPort<Note>,
     last_cleanup: Instant,
     // Last: ports must drop before the node that owns them.
     node: Node<ipc::Service>,
@@ -475,23 +702,9 @@ impl Iox2Sink {
         if cleaned + failed > 0 {
             log::info!("iceoryx2: removed {cleaned} dead nodes ({failed} could not be removed)");
         }
-        let open = |n: &str| format!("open service {n}");
         let outputs = Iox2Outputs::create(&node, &names, c, world.len(), (true, true))?;
-        let pump = node
-            .service_builder(&service_name(&names.pump)?)
-            .publish_subscribe::<PumpCommand>()
-            .max_publishers(c.max_writers)
-            .subscriber_max_buffer_size(16)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| err(open(&names.pump))(&e))?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| err(format!("subscribe to {}", names.pump))(&e))?;
-        let note = note_service(&node, &names.note, c)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| err(format!("subscribe to {}", names.note))(&e))?;
+        let pump = InputPort::open(pump_service(&node, &names.pump, c)?, &names.pump)?;
+        let note = InputPort::open(note_service(&node, &names.note, c)?, &names.note)?;
         log::info!("iceoryx2: publishing on {}/*", c.prefix);
         Ok(Self {
             names,
@@ -555,41 +768,11 @@ impl Sink for Iox2Sink {
     }
 
     fn poll(&mut self, inbox: &mut Inbox, _status: &Status) {
-        loop {
-            match self.pump.receive() {
-                Ok(Some(s)) => {
-                    let p = *s.payload();
-                    inbox.offer(inputs::validate_pump(
-                        &self.names.pump,
-                        p.mode,
-                        p.speed,
-                        p.jitter,
-                    ));
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    log::warn!("iceoryx2: receive on {}: {e:?}", self.names.pump);
-                    break;
-                }
-            }
-        }
-        loop {
-            match self.note.receive() {
-                Ok(Some(s)) => {
-                    let n = *s.payload();
-                    inbox.offer(inputs::validate_note(
-                        &self.names.note,
-                        n.pitch,
-                        n.loudness,
-                        n.duration,
-                    ));
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    log::warn!("iceoryx2: receive on {}: {e:?}", self.names.note);
-                    break;
-                }
-            }
-        }
+        self.pump.poll(inbox, |src, p| {
+            inputs::validate_pump(src, p.mode, p.speed, p.jitter)
+        });
+        self.note.poll(inbox, |src, n| {
+            inputs::validate_note(src, n.pitch, n.loudness, n.duration)
+        });
     }
 }

@@ -10,10 +10,9 @@
 
 use std::time::{Duration, Instant, SystemTime};
 
-use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 
-use super::iox2::{self, Iox2Error, ServiceNames};
+use super::iox2::{self, InputPublisher, Iox2Error, ServiceNames};
 use crate::config::NodeConfig;
 use crate::music::{self, NoteSink, SinkError};
 
@@ -22,9 +21,8 @@ pub use super::ros2_notes::{DEFAULT_MATCH_WAIT, LINGER};
 /// A [`NoteSink`] that publishes every note at once on `<prefix>/note` (wrap it in
 /// [`music::Paced`]).
 pub struct Iox2NoteSink {
-    publisher: Publisher<ipc::Service, iox2::Note, ()>,
+    publisher: InputPublisher<iox2::Note>,
     service: String,
-    sent: u64,
     // Last: the port must drop before the node that owns it.
     _node: Node<ipc::Service>,
 }
@@ -33,7 +31,7 @@ impl std::fmt::Debug for Iox2NoteSink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Iox2NoteSink")
             .field("service", &self.service)
-            .field("sent", &self.sent)
+            .field("sent", &self.publisher.sent())
             .finish_non_exhaustive()
     }
 }
@@ -58,9 +56,7 @@ impl Iox2NoteSink {
             .create::<ipc::Service>()
             .map_err(|e| err("create the node".into())(&e))?;
         let factory = iox2::note_service(&node, &service, &config.iox2)?;
-        let publisher = factory
-            .publisher_builder()
-            .create()
+        let publisher = InputPublisher::create(&factory)
             .map_err(|e| err(format!("publish on {service}"))(&e))?;
         let start = Instant::now();
         let subscribers = || factory.dynamic_config().number_of_subscribers();
@@ -80,21 +76,20 @@ impl Iox2NoteSink {
         Ok(Self {
             publisher,
             service,
-            sent: 0,
             _node: node,
         })
     }
 
     /// Notes published so far.
     pub fn sent(&self) -> u64 {
-        self.sent
+        self.publisher.sent()
     }
 }
 
 impl NoteSink for Iox2NoteSink {
     fn send(&mut self, note: &music::Note) -> Result<(), SinkError> {
         // The one check for notes, before anything leaves the process.
-        music::validate_note(note).map_err(|e| SinkError::Rejected(self.sent, e))?;
+        music::validate_note(note).map_err(|e| SinkError::Rejected(self.sent(), e))?;
         // As on ROS 2: the stamp is the wall time it is sent.
         let stamp_ns = SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
@@ -107,12 +102,11 @@ impl NoteSink for Iox2NoteSink {
             reserved: 0,
         };
         self.publisher
-            .send_copy(msg)
-            .map_err(|e| SinkError::Publish(format!("{}: {e:?}", self.service)))?;
-        self.sent += 1;
+            .send(msg)
+            .map_err(|e| SinkError::Publish(format!("{}: {e}", self.service)))?;
         log::debug!(
             "note {} on {}: pitch {}",
-            self.sent,
+            self.sent(),
             self.service,
             note.pitch
         );

@@ -76,6 +76,25 @@ class Density(ctypes.Structure):
         return "FountainDensity"
 
 
+class InputHeader(ctypes.Structure):
+    """User header of every pump and note sample (layout 2): the publisher's sequence
+    number, 0 for its first sample and one more for each after (the node counts the
+    gaps as inputs lost)."""
+
+    _fields_ = [
+        ("sequence", ctypes.c_uint64),
+        ("layout_version", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "FountainInputHeader"
+
+
+LAYOUT_VERSION = 2
+
+
 class PumpCommand(ctypes.Structure):
     _fields_ = [
         ("mode", ctypes.c_uint32),
@@ -105,7 +124,7 @@ class Note(ctypes.Structure):
 
 assert ctypes.sizeof(Particle) == 32 and ctypes.sizeof(FrameHeader) == 32
 assert ctypes.sizeof(Density) == 80 and ctypes.sizeof(PumpCommand) == 16
-assert ctypes.sizeof(Note) == 24
+assert ctypes.sizeof(Note) == 24 and ctypes.sizeof(InputHeader) == 16
 
 
 def _name(prefix, service):
@@ -202,31 +221,46 @@ def particles_of(sample, header):
     return (Particle * n).from_address(sample.payload().as_ptr())
 
 
+class InputPublisher:
+    """A publisher of one input that numbers its samples (InputHeader.sequence)."""
+
+    def __init__(self, service):
+        self.publisher = service.publisher_builder().create()
+        self.sent = 0
+
+    def send(self, payload):
+        sample = self.publisher.loan_uninit()
+        header = sample.user_header().contents
+        header.sequence = self.sent
+        header.layout_version = LAYOUT_VERSION
+        header.reserved = 0
+        sample.write_payload(payload).send()
+        self.sent += 1
+
+
+def input_service(node, prefix, service, payload, header=InputHeader):
+    """Opens `<prefix>/<service>` (pump or note) with the node's layout."""
+    builder = node.service_builder(_name(prefix, service)).publish_subscribe(payload)
+    if header is not None:
+        builder = builder.user_header(header)
+    return builder.open()
+
+
 class Writer:
     """Sends pump commands and notes on `<prefix>/pump` and `<prefix>/note`."""
 
     def __init__(self, prefix, timeout=20.0):
         self.node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
-        pump = _retry(
-            lambda: self.node.service_builder(_name(prefix, "pump"))
-            .publish_subscribe(PumpCommand)
-            .open(),
-            timeout,
-        )
-        note = _retry(
-            lambda: self.node.service_builder(_name(prefix, "note"))
-            .publish_subscribe(Note)
-            .open(),
-            timeout,
-        )
-        self.pump = pump.publisher_builder().create()
-        self.note = note.publisher_builder().create()
+        pump = _retry(lambda: input_service(self.node, prefix, "pump", PumpCommand), timeout)
+        note = _retry(lambda: input_service(self.node, prefix, "note", Note), timeout)
+        self.pump = InputPublisher(pump)
+        self.note = InputPublisher(note)
 
     def send_pump(self, mode, speed, jitter=0.0):
-        self.pump.send_copy(PumpCommand(mode=mode, speed=speed, jitter=jitter))
+        self.pump.send(PumpCommand(mode=mode, speed=speed, jitter=jitter))
 
     def send_note(self, pitch, loudness=1.0, duration=0.0):
-        self.note.send_copy(
+        self.note.send(
             Note(stamp_ns=time.time_ns(), pitch=pitch, loudness=loudness, duration=duration)
         )
 

@@ -129,7 +129,7 @@ def test_frames_match_simulate(procs, node_config, tmp_path):
     node = start_node(procs, node_config, p)
     reader = peer.Reader(p)
     header, particles = reader.next_frame()
-    assert header.layout_version == 1
+    assert header.layout_version == peer.LAYOUT_VERSION == 2
     last = header.step
     for _ in range(10):
         h, particles = reader.next_frame()
@@ -273,3 +273,52 @@ def test_fountain_notes_over_iox2_drive_the_pump(procs, node_config, tmp_path):
     assert notes.returncode == 0, err
     assert "1 subscriber" in err, f"the publisher found the node: {err}"
     assert speeds == sorted(speeds)
+
+
+INPUTS_LINE = r"inputs: (\d+) accepted, (\d+) rejected, (\d+) lost before the node read them"
+
+
+def test_a_flood_from_python_is_accounted_for(procs, node_config, tmp_path):
+    """Issue 17: a publisher that outruns the node's 16-sample queue loses samples, and
+    iceoryx2 says nothing. The node counts them from the publishers' sequence numbers
+    (InputHeader): what the node accepted, rejected and lost adds up to what was sent,
+    exactly, since the publisher stays until the node has read its last sample."""
+    import re
+
+    p = prefix()
+    log = tmp_path / "node.log"
+    with open(log, "w") as out:
+        node = subprocess.Popen(
+            [
+                str(FOUNTAIN), "run", "--scene", str(SCENE), "--node-config", str(node_config),
+                "--iox2-prefix", p,
+            ],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+    procs.append(node)
+    reader = peer.Reader(p)
+    writer = peer.Writer(p)
+    reader.next_sample()
+    sent = 0
+    for burst in range(30):
+        for i in range(100):
+            # Every other one invalid (a NaN speed); the valid ones hold the pump.
+            writer.send_pump(1, float("nan") if i % 2 else 1.0 + i * 0.01)
+            sent += 1
+        time.sleep(0.02)
+    # The node reads the last 16 within a step or two; let it, then stop it while the
+    # writer is still there (a publisher that goes takes its unread samples with it).
+    time.sleep(2.0)
+    assert node.poll() is None
+    stop(node)
+    text = log.read_text()
+    m = re.search(INPUTS_LINE, text)
+    assert m, text[-3000:]
+    accepted, rejected, dropped = map(int, m.groups())
+    print(f"iox2 flood: {sent} sent, {accepted} accepted, {rejected} rejected, {dropped} dropped")
+    assert "panicked" not in text
+    assert dropped > 0, "the flood outran the node's queue, but no loss was counted"
+    assert accepted + rejected + dropped == sent, (accepted, rejected, dropped, sent)
+    # The rate-limited warning names the input and the reason.
+    assert f"on {p}/pump lost before the node read them (queue overflow" in text, text[-3000:]

@@ -195,7 +195,7 @@ def test_replay_republishes_points_and_density_on_iceoryx2(recording, tmp_path):
         out, err = stop(proc)
     assert proc.returncode == 0, err
     for header, particles in frames:
-        assert header.layout_version == 1
+        assert header.layout_version == 2  # iox2::LAYOUT_VERSION
         assert 0 <= header.step < STEPS
         n = header.particle_count
         assert n == len(particles) > 0
