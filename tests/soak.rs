@@ -15,8 +15,7 @@ use fountain::config::node::PacingConfig;
 use fountain::node::{MockClock, Node, NodeOptions};
 use fountain::sim::World;
 use fountain::transport::iox2::{
-    Density, INPUT_BUFFER, InputPublisher, Iox2Sink, Note, PumpCommand, ServiceNames, note_service,
-    pump_service,
+    Density, InputPublisher, Iox2Sink, Note, PumpCommand, ServiceNames, note_service, pump_service,
 };
 use iceoryx2::prelude::*;
 
@@ -65,7 +64,6 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
     node.add_sink(Box::new(sink));
 
     let stop = Arc::new(AtomicBool::new(false));
-    let sent = Arc::new(AtomicU64::new(0));
     let attached = Arc::new(AtomicU64::new(0));
     // Readers that attach, read a little and go away, over and over.
     let readers = {
@@ -91,47 +89,73 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
             }
         })
     };
-    // A flooder of invalid inputs (a new publisher every round: writers come and go too).
+    // A flooder of invalid inputs, a new publisher every round: writers come and go
+    // too. In even rounds a publisher stays until the node has taken two turns since its
+    // last sample (so it has read whatever was left in its queue), in odd rounds it goes
+    // at once, with what it still had queued (iceoryx2 drops that, uncounted).
+    let turns = Arc::new(AtomicU64::new(0));
+    // Samples sent to the node by staying and by leaving publishers, and samples sent to
+    // nobody (a publisher that comes while the node's connections are all taken by ones
+    // it has not seen go yet; iceoryx2 logs "Unable to establish connection").
+    let sent_staying = Arc::new(AtomicU64::new(0));
+    let sent_leaving = Arc::new(AtomicU64::new(0));
+    let to_nobody = Arc::new(AtomicU64::new(0));
     let publishers = Arc::new(AtomicU64::new(0));
     let flooder = {
-        let (stop, names, sent, publishers) = (
+        let (stop, names, turns, publishers) = (
             stop.clone(),
             names.clone(),
-            sent.clone(),
+            turns.clone(),
             publishers.clone(),
         );
+        let counters = [
+            sent_staying.clone(),
+            sent_leaving.clone(),
+            to_nobody.clone(),
+        ];
         let iox2 = config.iox2.clone();
         std::thread::spawn(move || {
             let n = peer_node();
             let pump_service = pump_service(&n, &names.pump, &iox2).unwrap();
             let note_service = note_service(&n, &names.note, &iox2).unwrap();
+            let mut round = 0u64;
             while !stop.load(Ordering::Relaxed) {
+                round += 1;
+                let staying = round.is_multiple_of(2);
                 let mut pump = InputPublisher::create(&pump_service).unwrap();
                 let mut note = InputPublisher::create(&note_service).unwrap();
                 publishers.fetch_add(2, Ordering::Relaxed);
+                let count = |sent: Result<usize, String>| {
+                    let c = match sent {
+                        Ok(1) if staying => &counters[0],
+                        Ok(1) => &counters[1],
+                        Ok(0) => &counters[2],
+                        Ok(n) => panic!("{n} subscribers: only the node subscribes"),
+                        Err(_) => return,
+                    };
+                    c.fetch_add(1, Ordering::Relaxed);
+                };
                 for i in 0..50 {
-                    let bad = PumpCommand {
+                    count(pump.send(PumpCommand {
                         mode: 1,
                         speed: f32::NAN,
                         jitter: i as f32,
                         reserved: 0,
-                    };
-                    // Sent to the node: a publisher that comes while the node's
-                    // connections are all taken by ones it has not seen go yet sends
-                    // to nobody (iceoryx2 logs "Unable to establish connection").
-                    if pump.send(bad) == Ok(1) {
-                        sent.fetch_add(1, Ordering::Relaxed);
-                    }
-                    let bad = Note {
+                    }));
+                    count(note.send(Note {
                         pitch: 500.0 + i as f32,
                         loudness: 1.0,
                         ..Default::default()
-                    };
-                    if note.send(bad) == Ok(1) {
-                        sent.fetch_add(1, Ordering::Relaxed);
-                    }
+                    }));
                 }
-                std::thread::sleep(Duration::from_millis(1));
+                if staying {
+                    let t = turns.load(Ordering::Relaxed);
+                    while turns.load(Ordering::Relaxed) < t + 2 {
+                        std::thread::sleep(Duration::from_micros(200));
+                    }
+                } else {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
             }
         })
     };
@@ -142,6 +166,7 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
     let mut rss_peak = 0;
     for s in 0..total {
         assert!(node.turn());
+        turns.fetch_add(1, Ordering::Relaxed);
         if s + 1 == warmup {
             rss_start = rss_kb();
         }
@@ -153,41 +178,49 @@ fn the_node_stays_flat_while_peers_attach_die_and_flood() {
     rss_peak = rss_peak.max(rss_end);
     stop.store(true, Ordering::Relaxed);
     readers.join().unwrap();
+    // The node goes on until the flooder's last publisher, if it stays, has been read.
+    let mut extra = 0;
+    while !flooder.is_finished() {
+        assert!(node.turn());
+        turns.fetch_add(1, Ordering::Relaxed);
+        extra += 1;
+    }
     flooder.join().unwrap();
-    // What was sent before the peers stopped and is still queued reaches the node now.
     assert!(node.turn());
     let st = node.status();
-    let sent = sent.load(Ordering::Relaxed);
+    let [staying, leaving, nobody] =
+        [&sent_staying, &sent_leaving, &to_nobody].map(|c| c.load(Ordering::Relaxed));
+    let sent = staying + leaving;
     let rejected = st.rejected_inputs as u64;
     let accepted: u64 = st.inputs.accepted.values().sum();
     let dropped = st.inputs.dropped;
+    let counted = accepted + rejected + dropped;
     let publishers = publishers.load(Ordering::Relaxed);
-    let unaccounted = sent - (accepted + rejected + dropped).min(sent);
     println!(
         "soak: {} steps; RSS {rss_start} kB after {warmup} steps, {rss_end} kB at the end, \
-         {rss_peak} kB at most; {} readers attached and left; {sent} invalid inputs sent by \
-         {publishers} publishers, {accepted} accepted, {rejected} rejected, {dropped} dropped \
-         by full queues, {unaccounted} unaccounted (queued when their publisher left); \
-         rejected by reason: {:?}; dropped by reason: {:?}",
+         {rss_peak} kB at most; {} readers attached and left; {sent} invalid inputs sent to \
+         the node by {publishers} publishers ({staying} by ones that stayed until read, \
+         {leaving} by ones that left at once), {nobody} sent to nobody; {accepted} accepted, \
+         {rejected} rejected, {dropped} dropped by full queues ({counted} counted, {} not: \
+         queued when their publisher left); rejected by reason: {:?}; dropped by reason: {:?}",
         st.steps_taken,
         attached.load(Ordering::Relaxed),
+        sent.saturating_sub(counted),
         st.rejected_by_reason,
         st.inputs.dropped_by_reason,
     );
-    assert_eq!(st.steps_taken, total + 1);
+    assert_eq!(st.steps_taken, total + 1 + extra);
     assert!(rejected > 0 && rejected <= sent, "{rejected} of {sent}");
     assert_eq!(accepted, 0, "every input sent was invalid");
     // The queues overflowed, and that is counted now (before issue 17's counters it was
-    // counted nowhere: 721,442 of 1,007,600 in a 10⁵-step run). What a publisher still
-    // had queued when it went away is lost uncounted: at most a queue per publisher.
+    // counted nowhere: 721,442 of 1,007,600 in a 10⁵-step run). Every sample of a
+    // publisher that stayed until read is counted; of one that left at once, what it
+    // still had queued is lost uncounted. A sample sent to nobody is counted as lost
+    // once the node connects to its publisher (its later samples show the gap).
     assert!(dropped > 0, "no drop counted");
     assert!(
-        accepted + rejected + dropped <= sent,
-        "{accepted} + {rejected} + {dropped} > {sent}"
-    );
-    assert!(
-        unaccounted <= publishers * INPUT_BUFFER as u64,
-        "{unaccounted} unaccounted, more than {INPUT_BUFFER} for each of {publishers} publishers"
+        staying <= counted && counted <= sent + nobody,
+        "{staying} <= {accepted} + {rejected} + {dropped} <= {sent} + {nobody} does not hold"
     );
     assert!(attached.load(Ordering::Relaxed) > 0);
     assert_eq!(
