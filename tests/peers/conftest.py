@@ -41,8 +41,13 @@ class NodeProcess:
         self.log_path = tmp_path / "node.log"
         self.log = open(self.log_path, "w")
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+        # Its own iceoryx2 names too: a node on the default `fountain` prefix (another run
+        # of these tests, a soak) would make this one fail to start.
+        iox2 = []
+        if "--no-iox2" not in args and "--iox2-prefix" not in args:
+            iox2 = ["--iox2-prefix", f"fountain_peer_{os.getpid()}_{domain}"]
         self.proc = subprocess.Popen(
-            [str(BIN), "run", "--scene", str(SCENE), *args],
+            [str(BIN), "run", "--scene", str(SCENE), *iox2, *args],
             stdout=self.log,
             stderr=subprocess.STDOUT,
             env=env,

@@ -183,7 +183,8 @@ def test_a_rising_scale_makes_the_jet_rise_note_by_note(tmp_path, env, procs):
     rec = Recorder()
     try:
         node = procs.start(
-            [str(FOUNTAIN), "run", "--scene", str(scene_without_score(tmp_path))],
+            # ROS 2 only: a node on the default iceoryx2 names elsewhere would stop this one.
+            [str(FOUNTAIN), "run", "--no-iox2", "--scene", str(scene_without_score(tmp_path))],
             tmp_path / "node.log",
         )
         wait_for("the node's first clouds", lambda: len(rec.clouds) > 10, 60, procs)
