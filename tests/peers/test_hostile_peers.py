@@ -207,9 +207,16 @@ def test_a_dds_flood_is_accounted_for(start_node, ros):
     sent = {s: 1 for s in sources}
     for i in range(5000):
         bad = i % 2 == 1
-        pump.publish(
-            PumpCommand(mode=PumpCommand.MODE_MANUAL, speed=math.nan if bad else 1.0 + i * 1e-4)
-        )
+        if i % 50 == 25:
+            # A truncated PumpCommand (CDR_LE header, `mode`, one byte of `speed`): it
+            # keeps its sequence number, so it counts as rejected, not also as lost.
+            pump.publish(b"\x00\x01\x00\x00\x01\x00\x00\x00\x00")
+        else:
+            pump.publish(
+                PumpCommand(
+                    mode=PumpCommand.MODE_MANUAL, speed=math.nan if bad else 1.0 + i * 1e-4
+                )
+            )
         note.publish(Note(pitch=300.0 if bad else 60.0, loudness=1.0))
         sent["/fountain/pump"] += 1
         sent["/fountain/note"] += 1
@@ -231,6 +238,8 @@ def test_a_dds_flood_is_accounted_for(start_node, ros):
         assert a > 0 and r > 0, values
         assert a + r + d == sent[s], values
     assert int(values["dropped_inputs"]) == sum(input_counts(values, s)[2] for s in sources)
+    # Of the 100 truncated samples, the node took some (about one in five is taken).
+    assert int(values.get("rejected /fountain/pump: malformed", 0)) > 0, values
     assert node.proc.poll() is None, node.output()[-3000:]
     assert node.stop() == 0, node.output()[-3000:]
     out = node.output()
