@@ -22,8 +22,9 @@
 //! counted per input as `queue overflow` (`Status::inputs`, `/diagnostics`). A publisher
 //! that was already there when the node subscribed may have sent before it, so for such
 //! a publisher counting starts at the first sample the node reads; the samples a
-//! publisher still had queued when it went away are lost uncounted (at most 16 a
-//! publisher). A sample whose number repeats or goes back is refused (`out of sequence`).
+//! publisher still had queued when it went away (and the ones that overflowed before
+//! them) are lost uncounted. A sample whose number repeats or goes back is refused
+//! (`out of sequence`).
 //!
 //! A slow reader never blocks the node: the output services use safe overflow, so a
 //! reader whose queue is full loses its oldest frame. `FrameHeader::step` increases by
