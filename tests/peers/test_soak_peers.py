@@ -127,6 +127,13 @@ def test_the_node_stays_flat_while_dds_peers_attach_die_and_flood(start_node, ro
                     break
                 rss.append((density[-1].step, mb))
                 last_sample = now
+        # The loop also ends when the node's RSS is gone: it is exiting, but may not be
+        # reapable yet (its memory goes before it becomes a zombie). A 10^5-step run
+        # failed here once, a moment after the node had logged its last line.
+        try:
+            node.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            pass
         assert node.proc.poll() is not None, f"the node did not finish {STEPS} steps in time"
     finally:
         if reader is not None and reader.poll() is None:
