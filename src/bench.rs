@@ -152,7 +152,8 @@ pub fn resident_bytes() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-/// A sink that times another one (its `publish` and `poll`), for the bench.
+/// A sink that times another one (its `publish`, `poll` and `finish`): the bench's
+/// share of each sink, `simulate`'s write cost of a recording.
 pub struct TimedSink {
     inner: Box<dyn Sink>,
     spent: Arc<Mutex<Duration>>,
@@ -193,7 +194,7 @@ impl Sink for TimedSink {
         self.inner.applied(input)
     }
     fn finish(&mut self) -> Result<(), SinkError> {
-        self.inner.finish()
+        self.timed(|s| s.finish())
     }
     fn failure(&self) -> Option<String> {
         self.inner.failure()

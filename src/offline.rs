@@ -1,9 +1,13 @@
-//! Offline runs: step a scene as fast as possible and write what it produced.
+//! Offline runs: the sinks `fountain simulate` gives the node's loop (the diagnostics
+//! CSV, the run's summary, the jet log of a score), and the positions file it writes.
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::sim::StepDiagnostics;
+use crate::frame::{Frame, Particle};
+use crate::music::Conductor;
+use crate::node::{Sink, SinkError, Status};
+use crate::sim::{Health, SceneParams, StepDiagnostics, World};
 
 /// Why an offline output could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -24,9 +28,12 @@ pub const CSV_HEADER: &str = "step,time,particles,mean_density,max_density,mean_
 pub const CSV_HEADER_V1: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms";
 
 /// Writes one row of diagnostics per step (see [`CSV_HEADER`]).
+/// A [`Sink`] of the node: one row per published frame; after a failed write it writes
+/// nothing more and reports the error at [`finish`](Sink::finish).
 pub struct DiagnosticsCsv {
     path: PathBuf,
     out: BufWriter<std::fs::File>,
+    failed: Option<String>,
 }
 
 impl DiagnosticsCsv {
@@ -40,6 +47,7 @@ impl DiagnosticsCsv {
         let mut csv = Self {
             path,
             out: BufWriter::new(file),
+            failed: None,
         };
         csv.write(format_args!("{CSV_HEADER}\n"))?;
         Ok(csv)
@@ -77,12 +85,212 @@ impl DiagnosticsCsv {
     }
 
     /// Flushes the file.
-    pub fn finish(mut self) -> Result<(), OutputError> {
+    pub fn flush(&mut self) -> Result<(), OutputError> {
         self.out.flush().map_err(|source| OutputError {
             path: self.path.clone(),
             source,
         })
     }
+}
+
+impl Sink for DiagnosticsCsv {
+    fn name(&self) -> &'static str {
+        "csv"
+    }
+    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+        if self.failed.is_some() {
+            return Ok(());
+        }
+        self.row(&frame.diagnostics).map_err(|e| {
+            self.failed = Some(e.to_string());
+            csv_error(e)
+        })
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        if let Some(message) = &self.failed {
+            return Err(SinkError {
+                sink: "csv",
+                message: message.clone(),
+            });
+        }
+        self.flush().map_err(csv_error)
+    }
+    fn failure(&self) -> Option<String> {
+        self.failed.clone()
+    }
+}
+
+fn csv_error(e: OutputError) -> SinkError {
+    SinkError {
+        sink: "csv",
+        message: e.to_string(),
+    }
+}
+
+/// What a run's frames said, for its summary: blow-ups, the CFL limit's work and the
+/// iterations the steps ran with. A [`Sink`] of the node.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunSummary {
+    /// Frames seen.
+    pub steps: u64,
+    /// Steps that blew up ([`Health::Blowup`]).
+    pub blowups: u64,
+    /// The first of them: its step and why.
+    pub first_blowup: Option<(u64, String)>,
+    /// The most substeps a step took.
+    pub most_substeps: u32,
+    /// Steps whose speeds or moves the CFL limit clamped.
+    pub clamped_steps: u64,
+    /// Sum, least and most of the iterations the steps ran with.
+    pub iterations: (u64, u32, u32),
+}
+
+impl RunSummary {
+    /// Adds one step.
+    pub fn add(&mut self, d: &StepDiagnostics) {
+        if let (Health::Blowup, why) = d.health() {
+            self.blowups += 1;
+            self.first_blowup.get_or_insert((d.step, why));
+        }
+        self.steps += 1;
+        self.most_substeps = self.most_substeps.max(d.substeps);
+        self.clamped_steps += u64::from(d.clamped + d.limited > 0);
+        let (sum, min, max) = &mut self.iterations;
+        *sum += u64::from(d.iterations);
+        *min = if self.steps == 1 {
+            d.iterations
+        } else {
+            (*min).min(d.iterations)
+        };
+        *max = (*max).max(d.iterations);
+    }
+
+    /// Mean iterations a step ran with (0 before the first).
+    pub fn mean_iterations(&self) -> f64 {
+        self.iterations.0 as f64 / self.steps.max(1) as f64
+    }
+}
+
+impl Sink for RunSummary {
+    fn name(&self) -> &'static str {
+        "summary"
+    }
+    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+        self.add(&frame.diagnostics);
+        Ok(())
+    }
+}
+
+/// One note of a [`JetLog`].
+#[derive(Clone, Debug, PartialEq)]
+struct JetRow {
+    /// When it started, s.
+    time: f64,
+    /// Its pitch (-1: rest or silence).
+    pitch: f32,
+    /// The pump speed at its end, m/s.
+    speed: f32,
+    /// Per step, the jet top before that step, m.
+    tops: Vec<f32>,
+}
+
+/// The jet's height during each note of a score: what `simulate` prints so a run shows
+/// the fountain following the melody. A [`Sink`] of the node: it follows the score with
+/// a conductor of its own (the same score and step times give the node's pump speeds,
+/// bit for bit).
+#[derive(Clone, Debug)]
+pub struct JetLog {
+    conductor: Conductor,
+    /// The faucet's axis, m.
+    axis: [f32; 2],
+    rows: Vec<JetRow>,
+    /// The note of the last step (`Some(None)`: silence).
+    note: Option<Option<crate::music::Note>>,
+    /// Time and jet top of the state the next step starts from.
+    before: (f64, f32),
+}
+
+impl JetLog {
+    /// A log of `scene`'s score, starting from `start` (the frame before the first step);
+    /// `None` when the scene has no score.
+    pub fn new(scene: &SceneParams, start: &Frame) -> Option<Self> {
+        let conductor = Conductor::from_scene(scene)?;
+        let axis = scene.faucet_center();
+        Some(Self {
+            conductor,
+            axis,
+            rows: Vec::new(),
+            note: None,
+            before: (start.diagnostics.time, jet_top(&start.particles, axis)),
+        })
+    }
+
+    /// Adds the jet top before a step run at `speed`.
+    fn record(rows: &mut [JetRow], top: f32, speed: f32) {
+        if let Some(r) = rows.last_mut() {
+            r.speed = speed;
+            r.tops.push(top);
+        }
+    }
+
+    /// The table: per note, its start, pitch, pump speed and the highest jet top of its
+    /// second half (the state after the last step included).
+    pub fn table(&self) -> String {
+        let mut rows = self.rows.clone();
+        Self::record(&mut rows, self.before.1, self.conductor.speed());
+        let mut out = String::from(
+            "  time s | pitch | pump m/s | jet top m | rising top m   (second half of each note)\n",
+        );
+        for r in &rows {
+            let pitch = if r.pitch < 0.0 {
+                "rest".to_string()
+            } else {
+                format!("{:.1}", r.pitch)
+            };
+            let half = &r.tops[r.tops.len() / 2..];
+            let top = half.iter().copied().fold(f32::MIN, f32::max);
+            out += &format!(
+                "{:>8.3} | {pitch:>5} | {:>8.2} | {top:>9.2}\n",
+                r.time, r.speed
+            );
+        }
+        out
+    }
+}
+
+impl Sink for JetLog {
+    fn name(&self) -> &'static str {
+        "jet log"
+    }
+    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+        let (t, top) = self.before;
+        let note = self.conductor.note_at(t).copied();
+        if self.note != Some(note) {
+            let pitch = note.map_or(-1.0, |n| n.pitch);
+            self.rows.push(JetRow {
+                time: t,
+                pitch,
+                speed: 0.0,
+                tops: Vec::new(),
+            });
+            self.note = Some(note);
+        }
+        let speed = self.conductor.advance(t).speed;
+        Self::record(&mut self.rows, top, speed);
+        self.before = (frame.diagnostics.time, jet_top(&frame.particles, self.axis));
+        Ok(())
+    }
+}
+
+/// The highest particle within 0.5 m of the faucet's axis `axis`, m (`f32::MIN` when
+/// there is none).
+pub fn jet_top(particles: &[Particle], axis: [f32; 2]) -> f32 {
+    let [cx, cy] = axis;
+    particles
+        .iter()
+        .filter(|p| (p.x - cx).hypot(p.y - cy) < 0.5)
+        .map(|p| p.z)
+        .fold(f32::MIN, f32::max)
 }
 
 /// Writes positions as little-endian `f32` triples, in particle-id order.

@@ -209,6 +209,29 @@ pub trait Sink {
     }
 }
 
+/// A sink the caller keeps a handle to, to read what it gathered once the node stopped
+/// (the summary of `fountain simulate`, a jet log).
+impl<S: Sink + ?Sized> Sink for std::rc::Rc<std::cell::RefCell<S>> {
+    fn name(&self) -> &'static str {
+        self.borrow().name()
+    }
+    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+        self.borrow_mut().publish(frame, status, world)
+    }
+    fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
+        self.borrow_mut().poll(inbox, status)
+    }
+    fn applied(&mut self, input: &Input) {
+        self.borrow_mut().applied(input)
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.borrow_mut().finish()
+    }
+    fn failure(&self) -> Option<String> {
+        self.borrow().failure()
+    }
+}
+
 /// How the loop runs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NodeOptions {
