@@ -166,6 +166,89 @@ pub fn run(scene: SceneParams, duration: f64) -> Result<Run, InvalidParam> {
     Ok(r)
 }
 
+/// The run with the least wall time of `repeat` (the results are identical: the step
+/// is deterministic; only the timing varies on a shared machine).
+pub fn fastest_of(scene: &SceneParams, duration: f64, repeat: u32) -> Result<Run, InvalidParam> {
+    let mut best: Option<Run> = None;
+    for _ in 0..repeat.max(1) {
+        let r = run(scene.clone(), duration)?;
+        if best.as_ref().is_none_or(|b| r.wall < b.wall) {
+            best = Some(r);
+        }
+    }
+    Ok(best.expect("at least one run"))
+}
+
+/// The variants [`effects_table`] runs.
+pub const EFFECT_VARIANTS: usize = 5;
+
+/// What each effect costs, as a markdown section: the scene's own point with every
+/// effect on, then with each switched off in turn, then all off, each the fastest of
+/// `repeat` runs of `duration` simulated seconds, its observable against `reference`.
+/// `started` is told the name of each variant as it starts.
+pub fn effects_table(
+    scene: &SceneParams,
+    reference: &Run,
+    duration: f64,
+    repeat: u32,
+    mut started: impl FnMut(&'static str),
+) -> Result<String, InvalidParam> {
+    let base = configure(
+        scene,
+        scene.solver.iterations,
+        scene.time.substep_dt(),
+        scene.fluid.spacing,
+    );
+    let mut variants: Vec<(&'static str, SceneParams)> = vec![("all on", base.clone())];
+    let mut off = |name, f: fn(&mut SceneParams)| {
+        let mut s = base.clone();
+        f(&mut s);
+        variants.push((name, s));
+    };
+    off("s_corr off", |s| s.tensile.enabled = false);
+    off("vorticity off", |s| s.vorticity.enabled = false);
+    off("viscosity off", |s| s.viscosity.enabled = false);
+    off("all three off", |s| {
+        s.tensile.enabled = false;
+        s.vorticity.enabled = false;
+        s.viscosity.enabled = false;
+    });
+    debug_assert_eq!(variants.len(), EFFECT_VARIANTS);
+    let mut rows = Vec::new();
+    let mut rows_stages = Vec::new();
+    for (name, s) in variants {
+        started(name);
+        let r = fastest_of(&s, duration, repeat)?;
+        rows_stages.push(r.stages);
+        rows.push((
+            name,
+            r.ms_per_sim_second(),
+            r.mean_error,
+            observable_error(&r.series, &reference.series),
+        ));
+    }
+    let all_on = rows[0].1;
+    let shares = rows_stages.first().copied().unwrap_or_default();
+    let mut md = format!(
+        "\n## What each effect costs\n\nAt the scene's own point ({} iterations, dt 1/{:.0} s, spacing {} m), {duration} simulated s, fastest of {repeat} runs.\n\n| variant | ms per sim s | saved vs all on | mean error % | observable error % |\n|---|---|---|---|---|\n",
+        scene.solver.iterations,
+        1.0 / scene.time.substep_dt(),
+        scene.fluid.spacing,
+    );
+    for (name, ms, mean, obs) in rows {
+        md += &format!(
+            "| {name} | {ms:.0} | {:.1} % | {mean:.3} | {obs:.2} |\n",
+            100.0 * (all_on - ms) / all_on
+        );
+    }
+    let total = shares.total().as_secs_f64().max(1e-12);
+    md += "\nShare of each stage in the all-on run (one run, so robust to a busy machine; `s_corr` is inside `solve`, the density measurement inside `viscosity`):\n\n| stage | share |\n|---|---|\n";
+    for (stage, d) in shares.named() {
+        md += &format!("| {stage} | {:.1} % |\n", 100.0 * d.as_secs_f64() / total);
+    }
+    Ok(md)
+}
+
 /// RMS deviation of `series` from `reference` at the reference's times that `series`
 /// covers, in % of the reference's mean magnitude.
 pub fn observable_error(series: &[(f64, f64)], reference: &[(f64, f64)]) -> f64 {

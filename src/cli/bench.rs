@@ -451,7 +451,7 @@ fn bench_trade(args: BenchTradeArgs) -> Result<()> {
             for &it in &args.iterations {
                 bar.set_message(format!("{}: {it} it, 1/{rate} s, {spacing} m", scene.name));
                 let s = configure(&scene, it, 1.0 / rate as f32, spacing);
-                let r = fastest_of(&s, duration, args.repeat)?;
+                let r = fountain::trade::fastest_of(&s, duration, args.repeat)?;
                 points.push(TradePoint::new(&s, &r, &reference));
                 bar.inc(1);
             }
@@ -469,7 +469,13 @@ fn bench_trade(args: BenchTradeArgs) -> Result<()> {
     );
     md += &fountain::trade::markdown_table(&points, name);
     if !args.no_effects {
-        md += &effects_table(&scene, &reference, duration, args.repeat.max(3))?;
+        let repeat = args.repeat.max(3);
+        let bar = ProgressBar::new(fountain::trade::EFFECT_VARIANTS as u64);
+        md += &fountain::trade::effects_table(&scene, &reference, duration, repeat, |name| {
+            bar.set_message(name);
+            bar.inc(1);
+        })?;
+        bar.finish_and_clear();
     }
     let csv = args.out.join("trade.csv");
     fountain::trade::write_csv(&csv, &points)?;
@@ -490,88 +496,4 @@ fn bench_trade(args: BenchTradeArgs) -> Result<()> {
         png.display()
     );
     Ok(())
-}
-
-/// The run with the least wall time of `repeat` (the results are identical: the step
-/// is deterministic; only the timing varies on a shared machine).
-fn fastest_of(
-    scene: &fountain::sim::SceneParams,
-    duration: f64,
-    repeat: u32,
-) -> Result<fountain::trade::Run> {
-    let mut best: Option<fountain::trade::Run> = None;
-    for _ in 0..repeat.max(1) {
-        let r = fountain::trade::run(scene.clone(), duration)?;
-        if best.as_ref().is_none_or(|b| r.wall < b.wall) {
-            best = Some(r);
-        }
-    }
-    Ok(best.expect("at least one run"))
-}
-
-/// What each effect costs: the scene's own point with every effect on, then with each
-/// switched off in turn, then all off.
-fn effects_table(
-    scene: &fountain::sim::SceneParams,
-    reference: &fountain::trade::Run,
-    duration: f64,
-    repeat: u32,
-) -> Result<String> {
-    use fountain::trade::{configure, observable_error};
-    let base = configure(
-        scene,
-        scene.solver.iterations,
-        scene.time.substep_dt(),
-        scene.fluid.spacing,
-    );
-    let mut variants: Vec<(&str, fountain::sim::SceneParams)> = vec![("all on", base.clone())];
-    let mut off = |name, f: fn(&mut fountain::sim::SceneParams)| {
-        let mut s = base.clone();
-        f(&mut s);
-        variants.push((name, s));
-    };
-    off("s_corr off", |s| s.tensile.enabled = false);
-    off("vorticity off", |s| s.vorticity.enabled = false);
-    off("viscosity off", |s| s.viscosity.enabled = false);
-    off("all three off", |s| {
-        s.tensile.enabled = false;
-        s.vorticity.enabled = false;
-        s.viscosity.enabled = false;
-    });
-    let bar = ProgressBar::new(variants.len() as u64);
-    let mut rows = Vec::new();
-    let mut rows_stages = Vec::new();
-    for (name, s) in variants {
-        bar.set_message(name);
-        let r = fastest_of(&s, duration, repeat)?;
-        rows_stages.push(r.stages);
-        rows.push((
-            name,
-            r.ms_per_sim_second(),
-            r.mean_error,
-            observable_error(&r.series, &reference.series),
-        ));
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let all_on = rows[0].1;
-    let shares = rows_stages.first().copied().unwrap_or_default();
-    let mut md = format!(
-        "\n## What each effect costs\n\nAt the scene's own point ({} iterations, dt 1/{:.0} s, spacing {} m), {duration} simulated s, fastest of {repeat} runs.\n\n| variant | ms per sim s | saved vs all on | mean error % | observable error % |\n|---|---|---|---|---|\n",
-        scene.solver.iterations,
-        1.0 / scene.time.substep_dt(),
-        scene.fluid.spacing,
-    );
-    for (name, ms, mean, obs) in rows {
-        md += &format!(
-            "| {name} | {ms:.0} | {:.1} % | {mean:.3} | {obs:.2} |\n",
-            100.0 * (all_on - ms) / all_on
-        );
-    }
-    let total = shares.total().as_secs_f64().max(1e-12);
-    md += "\nShare of each stage in the all-on run (one run, so robust to a busy machine; `s_corr` is inside `solve`, the density measurement inside `viscosity`):\n\n| stage | share |\n|---|---|\n";
-    for (stage, d) in shares.named() {
-        md += &format!("| {stage} | {:.1} % |\n", 100.0 * d.as_secs_f64() / total);
-    }
-    Ok(md)
 }

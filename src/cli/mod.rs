@@ -207,22 +207,7 @@ pub(super) fn recorder(
     bag: bool,
 ) -> Result<fountain::transport::mcap::Recorder> {
     use fountain::transport::mcap::{Recorder, RecordingInfo};
-    let raw = fountain::limits::read_bounded_text(
-        &world_args.scene,
-        fountain::limits::MAX_TOML_BYTES,
-        "a scene file",
-    )
-    .with_context(|| format!("cannot read {}", world_args.scene.display()))?;
-    // A recording is self-contained: a scene that names a MIDI file is recorded as the
-    // scene it resolved to (the melody in `music.notes`), so no reader opens a file the
-    // recording names.
-    let names_file =
-        toml::from_str::<fountain::sim::SceneParams>(&raw).is_ok_and(|s| s.music.midi.is_some());
-    let scene_text = if names_file {
-        toml::to_string(world.params()).context("cannot write the resolved scene")?
-    } else {
-        raw
-    };
+    let scene_text = fountain::config::recorded_scene_text(&world_args.scene, world.params())?;
     options.chunk_size = record.chunk_size.max(1);
     options.compression = record.chunk_compression();
     let info = RecordingInfo {

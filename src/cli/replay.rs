@@ -190,18 +190,11 @@ fn replay_ros2(
     if args.wait_for_subscribers
         && let Some(r) = &ros2
     {
-        let mut said = false;
-        loop {
-            let missing = r.unmatched();
-            if missing.is_empty() || stop.load(Ordering::Relaxed) {
-                break;
-            }
-            if !said && !args.quiet {
+        r.wait_for_subscribers(&stop, |missing| {
+            if !args.quiet {
                 eprintln!("waiting for subscribers on {}", missing.join(", "));
-                said = true;
             }
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
+        });
     }
     let total_ms = (plan.duration_ns / 1_000_000).max(1);
     let bar = if args.quiet {
@@ -240,13 +233,8 @@ fn replay_ros2(
     );
     bar.finish_and_clear();
     drop(targets);
-    // ros2-client cannot wait for acknowledgements: give reliable readers a moment to get
-    // the last samples (repair needs the participant alive) before it goes away.
-    if ros2.is_some() && !stats.stopped {
-        let until = std::time::Instant::now() + std::time::Duration::from_millis(500);
-        while std::time::Instant::now() < until && !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
+    if let (Some(r), false) = (&ros2, stats.stopped) {
+        r.linger(&stop);
     }
     if !args.quiet {
         eprintln!(

@@ -145,19 +145,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
     let web = web_sink(&config, &world)?;
     let recording = match &args.record {
         Some(path) => {
-            let r = &config.ros2;
-            let ns = r.namespace.trim_end_matches('/').to_string();
-            let options = fountain::transport::mcap::RecorderOptions {
-                topic_prefix: format!("{ns}/{}", r.name),
-                root_prefix: ns,
-                frame_id: r.frame_id.clone(),
-                decimation: config.points.decimation as usize,
-                diagnostics_rate_hz: r.diagnostics_rate_hz,
-                markers_rate_hz: r.markers_rate_hz,
-                time_base: fountain::transport::mcap::TimeBase::Wall,
-                warn_below_rtf: config.pacing.warn_below_rtf,
-                ..Default::default()
-            };
+            let options = fountain::transport::mcap::RecorderOptions::for_node(&config);
             // A path without `.mcap` is a rosbag2 bag directory, as `ros2 bag record -o`.
             let bag = fountain::transport::bag::is_bag_path(path);
             let rec = recorder(

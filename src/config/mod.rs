@@ -37,6 +37,14 @@ pub enum SceneError {
         /// The key, the value and the allowed range.
         source: InvalidParam,
     },
+    /// The resolved scene could not be written back as TOML.
+    #[error("scene file {path}: cannot write the resolved scene: {source}")]
+    Write {
+        /// The scene file.
+        path: PathBuf,
+        /// What the TOML writer said.
+        source: toml::ser::Error,
+    },
     /// The MIDI file named by `music.midi` could not be played.
     #[error("scene file {path}: music.midi: {source}")]
     Midi {
@@ -108,6 +116,26 @@ pub fn parse_recorded_scene(text: &str) -> Result<SceneParams, SceneError> {
         });
     }
     parse_scene(text, path)
+}
+
+/// The scene text a recording stores for `scene`, loaded from `path`: the file's own text,
+/// or, when the file names a MIDI file, the scene it resolved to (the melody in
+/// `music.notes`), so that a recording is self-contained and no reader opens a file it
+/// names.
+pub fn recorded_scene_text(path: &Path, scene: &SceneParams) -> Result<String, SceneError> {
+    let raw = crate::limits::read_bounded_text(path, crate::limits::MAX_TOML_BYTES, "a scene file")
+        .map_err(|source| SceneError::Read {
+            path: path.into(),
+            source,
+        })?;
+    let names_file = toml::from_str::<SceneParams>(&raw).is_ok_and(|s| s.music.midi.is_some());
+    if !names_file {
+        return Ok(raw);
+    }
+    toml::to_string(scene).map_err(|source| SceneError::Write {
+        path: path.into(),
+        source,
+    })
 }
 
 /// Reads, parses and validates a scene file (at most

@@ -131,6 +131,27 @@ impl Default for RecorderOptions {
     }
 }
 
+impl RecorderOptions {
+    /// The node's names and rates (`config`'s topic prefix, frame, decimation and the
+    /// `/diagnostics` and `/fountain/markers` rates), stamped with wall time as
+    /// `ros2 bag record` would.
+    pub fn for_node(config: &crate::config::NodeConfig) -> Self {
+        let r = &config.ros2;
+        let ns = r.namespace.trim_end_matches('/').to_string();
+        Self {
+            topic_prefix: format!("{ns}/{}", r.name),
+            root_prefix: ns,
+            frame_id: r.frame_id.clone(),
+            decimation: config.points.decimation as usize,
+            diagnostics_rate_hz: r.diagnostics_rate_hz,
+            markers_rate_hz: r.markers_rate_hz,
+            time_base: TimeBase::Wall,
+            warn_below_rtf: config.pacing.warn_below_rtf,
+            ..Default::default()
+        }
+    }
+}
+
 /// What makes a recording reproducible.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RecordingInfo {

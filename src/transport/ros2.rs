@@ -15,7 +15,9 @@
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
@@ -346,6 +348,10 @@ impl Ros2Outputs {
     }
 }
 
+/// How long a publisher lingers after its last sample so reliable readers get it (the
+/// replay's publishers, the note publisher).
+pub const LINGER: Duration = Duration::from_millis(500);
+
 /// Publishers of the node's outputs under their own ROS 2 node (`fountain replay`):
 /// the same participant settings ([`context`]) and publishers ([`Ros2Outputs`]) as the
 /// node.
@@ -406,6 +412,33 @@ impl Ros2Republisher {
             .filter(|(_, n)| *n == 0)
             .map(|(t, _)| t)
             .collect()
+    }
+
+    /// Waits until every topic has a subscriber, or until `stop` is set; `waiting` is
+    /// told the topics still missing one, once, if there are any.
+    pub fn wait_for_subscribers(&self, stop: &AtomicBool, mut waiting: impl FnMut(&[String])) {
+        let mut said = false;
+        loop {
+            let missing = self.unmatched();
+            if missing.is_empty() || stop.load(Ordering::Relaxed) {
+                return;
+            }
+            if !said {
+                waiting(&missing);
+                said = true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Keeps the participant up for [`LINGER`] (or until `stop` is set) after the last
+    /// sample: ros2-client cannot wait for acknowledgements, and reliable readers need
+    /// the participant alive to repair what they missed.
+    pub fn linger(&self, stop: &AtomicBool) {
+        let until = Instant::now() + LINGER;
+        while Instant::now() < until && !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 }
 

@@ -25,7 +25,7 @@ use crate::music::{self, NoteSink, SinkError};
 pub const DEFAULT_MATCH_WAIT: Duration = Duration::from_secs(5);
 
 /// How long [`Ros2NoteSink`] lingers after the last note so it is delivered.
-pub const LINGER: Duration = Duration::from_millis(500);
+pub use super::ros2::LINGER;
 
 /// A [`NoteSink`] that publishes every note at once (wrap it in [`music::Paced`]).
 pub struct Ros2NoteSink {
