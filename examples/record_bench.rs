@@ -31,7 +31,7 @@ impl Sink for Keep {
     fn name(&self) -> &'static str {
         "keep"
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         self.0.lock().unwrap().push((frame.clone(), status.clone()));
         Ok(())
     }
@@ -73,7 +73,6 @@ fn options() -> Result<Options, BoxError> {
 
 /// One recording of `frames`: seconds per frame, uncompressed bytes, file bytes.
 fn record(
-    world: &World,
     frames: &[(Frame, Status)],
     info: &RecordingInfo,
     compression: ChunkCompression,
@@ -89,7 +88,7 @@ fn record(
     let mut rec = Recorder::create(&path, info, options)?;
     let t = Instant::now();
     for (frame, status) in frames {
-        rec.record(frame, status, world)?;
+        rec.record(frame, status)?;
     }
     rec.finish_file()?;
     let per_frame = t.elapsed().as_secs_f64() / frames.len() as f64;
@@ -133,7 +132,7 @@ fn main() -> Result<(), BoxError> {
     for round in 0..o.rounds {
         eprintln!("round {}/{}", round + 1, o.rounds);
         for (i, &c) in codecs.iter().enumerate() {
-            let (t, bytes_in, bytes_out) = record(world, &frames, &info, c)?;
+            let (t, bytes_in, bytes_out) = record(&frames, &info, c)?;
             times[i].push(t);
             sizes[i] = (bytes_in, bytes_out);
         }

@@ -286,7 +286,7 @@ fn bench_iox2(world: &World, frame: &Frame, o: &Options) -> Result<Figures, BoxE
     let mut frame = frame.clone();
     let figures = ping_pong(&probe, o.warmup, o.frames, || {
         frame.diagnostics.step += 1;
-        sink.publish(&frame, &status, world)?;
+        sink.publish(&frame, &status)?;
         Ok(())
     });
     probe.stop.store(true, Ordering::Release);
@@ -376,12 +376,12 @@ fn bench_ros2(world: &World, frame: &Frame, o: &Options) -> Result<Figures, BoxE
                 Ok(_) => "the ROS 2 reader never matched".into(),
             });
         }
-        sink.publish(frame, &status, world)?;
+        sink.publish(frame, &status)?;
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_millis(500));
     let figures = ping_pong(&probe, o.warmup, o.frames, || {
-        sink.publish(frame, &status, world)?;
+        sink.publish(frame, &status)?;
         Ok(())
     });
     probe.stop.store(true, Ordering::Release);

@@ -184,8 +184,8 @@ impl Sink for TimedSink {
     fn name(&self) -> &'static str {
         self.inner.name()
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
-        self.timed(|s| s.publish(frame, status, world))
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
+        self.timed(|s| s.publish(frame, status))
     }
     fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
         self.timed(|s| s.poll(inbox, status))
@@ -208,7 +208,7 @@ impl Sink for StageSum {
     fn name(&self) -> &'static str {
         "stages"
     }
-    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, _: &Status) -> Result<(), SinkError> {
         *self.0.lock().expect("bench stages") += &frame.diagnostics.stages;
         Ok(())
     }

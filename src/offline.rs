@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::frame::{Frame, Particle};
 use crate::music::Conductor;
 use crate::node::{Sink, SinkError, Status};
-use crate::sim::{Health, SceneParams, StepDiagnostics, World};
+use crate::sim::{Health, SceneParams, StepDiagnostics};
 
 /// Why an offline output could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -97,7 +97,7 @@ impl Sink for DiagnosticsCsv {
     fn name(&self) -> &'static str {
         "csv"
     }
-    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, _: &Status) -> Result<(), SinkError> {
         if self.failed.is_some() {
             return Ok(());
         }
@@ -175,7 +175,7 @@ impl Sink for RunSummary {
     fn name(&self) -> &'static str {
         "summary"
     }
-    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, _: &Status) -> Result<(), SinkError> {
         self.add(&frame.diagnostics);
         Ok(())
     }
@@ -262,7 +262,7 @@ impl Sink for JetLog {
     fn name(&self) -> &'static str {
         "jet log"
     }
-    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, _: &Status) -> Result<(), SinkError> {
         let (t, top) = self.before;
         let note = self.conductor.note_at(t).copied();
         if self.note != Some(note) {

@@ -854,7 +854,6 @@ impl fountain::node::Sink for Flood {
         &mut self,
         _: &fountain::frame::Frame,
         _: &fountain::node::Status,
-        _: &fountain::sim::World,
     ) -> Result<(), fountain::node::SinkError> {
         Ok(())
     }
@@ -917,7 +916,7 @@ fn issue_17_case_11_rejections_are_logged_at_most_once_a_second_per_reason_and_c
         "{lines:#?}"
     );
     // /diagnostics carries the count per reason.
-    let m = fountain::transport::ros2::diagnostics_message(
+    let m = fountain::msgs::build::diagnostics_message(
         node.frame(),
         st,
         0.9,

@@ -719,12 +719,7 @@ impl Sink for StatusLog {
     fn name(&self) -> &'static str {
         "status-log"
     }
-    fn publish(
-        &mut self,
-        _: &fountain::frame::Frame,
-        status: &Status,
-        _: &fountain::sim::World,
-    ) -> Result<(), SinkError> {
+    fn publish(&mut self, _: &fountain::frame::Frame, status: &Status) -> Result<(), SinkError> {
         self.0.lock().unwrap().push(status.clone());
         Ok(())
     }
@@ -786,12 +781,8 @@ fn a_write_failure_mid_run_stops_the_recording_with_an_error_while_the_simulatio
     );
     // /diagnostics carries it as an ERROR status.
     let frame = node.frame().clone();
-    let d = fountain::transport::ros2::diagnostics_message(
-        &frame,
-        node.status(),
-        0.9,
-        Default::default(),
-    );
+    let d =
+        fountain::msgs::build::diagnostics_message(&frame, node.status(), 0.9, Default::default());
     let s = d
         .status
         .iter()

@@ -71,9 +71,9 @@ fn a_mistyped_threshold_is_a_parse_error_naming_the_key() {
 #[test]
 fn diagnostics_warn_below_the_configured_real_time_factor() {
     use fountain::frame::Frame;
+    use fountain::msgs::build::diagnostics_message;
     use fountain::msgs::{DiagnosticStatus, Header};
     use fountain::node::{PumpMode, Status};
-    use fountain::transport::ros2::diagnostics_message;
     let status = Status {
         paused: false,
         steps_taken: 10,

@@ -226,9 +226,9 @@ fn spray_does_not_clump() {
 #[test]
 fn a_blow_up_is_an_error_on_diagnostics_and_in_the_density_message() {
     use fountain::frame::Frame;
+    use fountain::msgs::build::diagnostics_message;
     use fountain::msgs::{DensityDiagnostics, DiagnosticStatus, Header};
     use fountain::node::Status;
-    use fountain::transport::ros2::diagnostics_message;
     let status = Status {
         paused: false,
         steps_taken: 1,

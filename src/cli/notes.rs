@@ -6,6 +6,7 @@ use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
 use fountain::music::{self as music, NoteSink};
+use fountain::transport::notes::{NoteTransport, note_publisher};
 
 #[derive(Debug, Args)]
 pub struct NotesArgs {
@@ -110,11 +111,11 @@ pub(super) fn notes(args: NotesArgs) -> Result<()> {
             .transport
             .iter()
             .map(|t| match t {
-                NoteTransportArg::Ros2 => music::NoteTransport::Ros2,
-                NoteTransportArg::Iox2 => music::NoteTransport::Iox2,
+                NoteTransportArg::Ros2 => NoteTransport::Ros2,
+                NoteTransportArg::Iox2 => NoteTransport::Iox2,
             })
             .collect();
-        music::sink::publisher(&config, &transports)?
+        note_publisher(&config, &transports)?
     };
     let result = play(args.source, sink.as_mut());
     let finished = sink.finish();

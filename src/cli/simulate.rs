@@ -213,7 +213,7 @@ impl Sink for Progress {
     fn name(&self) -> &'static str {
         "progress"
     }
-    fn publish(&mut self, _: &Frame, status: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, _: &Frame, status: &Status) -> Result<(), SinkError> {
         if let Some(g) = &status.governor {
             self.0
                 .set_message(format!("{} ({} it)", self.1, g.iterations));

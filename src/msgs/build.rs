@@ -1,11 +1,11 @@
 //! Builders of the ROS messages the node publishes, from one [`Frame`] (and the node's
-//! [`Status`], the [`World`]'s static scene for the markers): used alike by the DDS
+//! [`Status`], the static scene for the markers): used alike by the DDS
 //! adapter, the MCAP recorder, render and replay, so each wire type has one conversion.
 
 use crate::frame::{Frame, Particle};
 use crate::msgs::*;
 use crate::node::{PumpMode, Status};
-use crate::sim::{Health, World};
+use crate::sim::{Health, SceneParams};
 
 /// `/fountain/points` for `particles` (every `decimation`-th), in the 32-byte layout of
 /// [`Particle`]: x, y, z, density, vx, vy, vz, rgb, little-endian.
@@ -252,8 +252,7 @@ pub fn diagnostics_message(
 }
 
 /// `/fountain/markers`: the basin's edges (a line list) and the faucet (a cylinder).
-pub fn markers_message(world: &World, header: Header) -> MarkerArray {
-    let p = world.params();
+pub fn markers_message(p: &SceneParams, header: Header) -> MarkerArray {
     let (lo, hi) = (p.basin.min.map(f64::from), p.basin.max.map(f64::from));
     let corner = |i: usize| Point {
         x: if i & 1 == 0 { lo[0] } else { hi[0] },

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 pub use conductor::Conductor;
 pub use mapping::{Mapping, MusicParams, Slew};
-pub use sink::{Fanout, JsonLines, NoteSink, NoteTransport, Paced, SinkError};
+pub use sink::{Fanout, JsonLines, NoteSink, Paced, SinkError};
 
 /// Highest MIDI note number.
 pub const MAX_PITCH: f32 = 127.0;

@@ -136,16 +136,6 @@ impl<S: NoteSink, C: WallClock> NoteSink for Paced<S, C> {
     }
 }
 
-/// A transport `fountain notes` publishes on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum NoteTransport {
-    /// `/<ros2.namespace>/<ros2.name>/note` (default `/fountain/note`), `ROS_DOMAIN_ID`,
-    /// 127.0.0.1 only.
-    Ros2,
-    /// `<iox2.prefix>/note` (default `fountain/note`), iceoryx2 shared memory.
-    Iox2,
-}
-
 /// Every note to each of several sinks, in order; the first failure stops it.
 pub struct Fanout(pub Vec<Box<dyn NoteSink>>);
 
@@ -157,48 +147,6 @@ impl NoteSink for Fanout {
     fn finish(&mut self) -> Result<(), SinkError> {
         self.0.iter_mut().try_for_each(|s| s.finish())
     }
-}
-
-/// Opens the real-time publisher: [`Paced`] over a publisher on the note topic or service
-/// of the node `config` describes, for each of `transports` (one [`Fanout`] when more
-/// than one), each after waiting up to
-/// [`DEFAULT_MATCH_WAIT`](crate::transport::ros2_notes::DEFAULT_MATCH_WAIT) for the node
-/// to subscribe.
-pub fn publisher(
-    config: &crate::config::NodeConfig,
-    transports: &[NoteTransport],
-) -> Result<Box<dyn NoteSink>, SinkError> {
-    use crate::transport::iox2_notes::Iox2NoteSink;
-    use crate::transport::ros2_notes::{DEFAULT_MATCH_WAIT, Ros2NoteSink};
-    let mut sinks: Vec<Box<dyn NoteSink>> = Vec::new();
-    let mut seen = Vec::new();
-    for t in transports {
-        if seen.contains(t) {
-            continue;
-        }
-        seen.push(*t);
-        let sink: Box<dyn NoteSink> = match t {
-            NoteTransport::Ros2 => Box::new(
-                Ros2NoteSink::create(config, DEFAULT_MATCH_WAIT)
-                    .map_err(|e| SinkError::Transport(e.to_string()))?,
-            ),
-            NoteTransport::Iox2 => Box::new(
-                Iox2NoteSink::create(config, DEFAULT_MATCH_WAIT)
-                    .map_err(|e| SinkError::Transport(e.to_string()))?,
-            ),
-        };
-        sinks.push(sink);
-    }
-    let inner: Box<dyn NoteSink> = match sinks.len() {
-        0 => {
-            return Err(SinkError::Transport(
-                "no transport to publish the notes on".into(),
-            ));
-        }
-        1 => sinks.pop().expect("one sink"),
-        _ => Box::new(Fanout(sinks)),
-    };
-    Ok(Box::new(Paced::new(inner, SystemClock::default())))
 }
 
 #[cfg(test)]

@@ -189,9 +189,10 @@ pub struct SinkError {
 pub trait Sink {
     /// Short name, for logs.
     fn name(&self) -> &'static str;
-    /// Called after every step with the frame of that step. Must not block on a slow
-    /// reader.
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError>;
+    /// Called after every step with the frame of that step: all a sink learns of the
+    /// simulation (what it needs of the scene it takes when it is made). Must not block
+    /// on a slow reader.
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError>;
     /// Moves whatever inputs arrived into `inbox` (non-blocking). `status` is the state
     /// before these inputs apply.
     fn poll(&mut self, _inbox: &mut Inbox, _status: &Status) {}
@@ -215,8 +216,8 @@ impl<S: Sink + ?Sized> Sink for std::rc::Rc<std::cell::RefCell<S>> {
     fn name(&self) -> &'static str {
         self.borrow().name()
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
-        self.borrow_mut().publish(frame, status, world)
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
+        self.borrow_mut().publish(frame, status)
     }
     fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
         self.borrow_mut().poll(inbox, status)
@@ -565,7 +566,7 @@ impl<C: NodeClock> Node<C> {
     /// one that stopped for good goes into the status, for the next frame's sinks).
     fn fan_out(&mut self) {
         for s in &mut self.sinks {
-            if let Err(e) = s.publish(&self.frame, &self.status, &self.world) {
+            if let Err(e) = s.publish(&self.frame, &self.status) {
                 log::warn!("{e}");
             }
             if let Some(message) = s.failure() {

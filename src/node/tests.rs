@@ -37,7 +37,7 @@ impl Sink for ProbeSink {
     fn name(&self) -> &'static str {
         "probe"
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         let mut p = self.0.borrow_mut();
         p.published.push((
             frame.diagnostics.step,
@@ -283,7 +283,7 @@ impl Sink for MachineSink {
     fn name(&self) -> &'static str {
         "machine"
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         let mut m = self.0.borrow_mut();
         let its = frame.diagnostics.iterations;
         m.iterations.push(its);

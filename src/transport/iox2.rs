@@ -21,7 +21,6 @@
 //! they held; the adapter removes dead nodes' resources when it starts (so a node
 //! restarted after a crash opens its services again) and about once a second after.
 
-use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::notifier::Notifier;
@@ -324,27 +323,23 @@ impl Iox2Outputs {
         })
     }
 
-    /// Sends `world`'s particles (id order) with `header`, written straight into shared
-    /// memory. Does nothing without a `particles` port.
-    pub fn send_world(&mut self, header: FrameHeader, world: &World) -> Result<(), String> {
+    /// Sends `particles` (a frame's, in id order) with `header`, copied straight into
+    /// shared memory. Does nothing without a `particles` port.
+    pub fn send_particles(
+        &mut self,
+        header: FrameHeader,
+        particles: &[Particle],
+    ) -> Result<(), String> {
         let Some(p) = &self.particles else {
             return Ok(());
         };
-        let n = world.len();
+        let n = particles.len();
         let mut sample = p
             .loan_slice_uninit(n)
             .map_err(|e| format!("loan {n} particles: {e:?}"))?;
         *sample.user_header_mut() = header;
-        let slots: &mut [MaybeUninit<Particle>] = sample.payload_mut();
-        // SAFETY: `Particle` is plain old data with no drop glue and `write_particles`
-        // assigns every element of the slice without reading it (it asserts the length),
-        // so after the call every element is initialised. This is the one write of the
-        // frame: straight into shared memory, no staging buffer.
-        let out = unsafe { &mut *(slots as *mut [MaybeUninit<Particle>] as *mut [Particle]) };
-        crate::frame::write_particles(world, out);
-        // SAFETY: initialised just above.
-        let sample = unsafe { sample.assume_init() };
         sample
+            .write_from_slice(particles)
             .send()
             .map_err(|e| format!("send particles: {e:?}"))?;
         Ok(())
@@ -356,7 +351,7 @@ impl Iox2Outputs {
         &mut self,
         header: FrameHeader,
         n: usize,
-        mut particle: impl FnMut(usize) -> Particle,
+        particle: impl FnMut(usize) -> Particle,
     ) -> Result<(), String> {
         let Some(p) = &self.particles else {
             return Ok(());
@@ -365,12 +360,8 @@ impl Iox2Outputs {
             .loan_slice_uninit(n)
             .map_err(|e| format!("loan {n} particles: {e:?}"))?;
         *sample.user_header_mut() = header;
-        for (i, slot) in sample.payload_mut().iter_mut().enumerate() {
-            slot.write(particle(i));
-        }
-        // SAFETY: the loop wrote every element of the slice.
-        let sample = unsafe { sample.assume_init() };
         sample
+            .write_from_fn(particle)
             .send()
             .map_err(|e| format!("send particles: {e:?}"))?;
         Ok(())
@@ -508,14 +499,9 @@ impl Iox2Sink {
         &self.names
     }
 
-    fn publish_frame(
-        &mut self,
-        frame: &Frame,
-        status: &Status,
-        world: &World,
-    ) -> Result<(), String> {
+    fn publish_frame(&mut self, frame: &Frame, status: &Status) -> Result<(), String> {
         let d = &frame.diagnostics;
-        let n = world.len();
+        let n = frame.particles.len();
         let header = FrameHeader {
             step: d.step,
             sim_time_ns: frame.sim_time_ns(),
@@ -524,7 +510,7 @@ impl Iox2Sink {
             pump_speed: d.pump_speed,
             reserved: 0,
         };
-        self.outputs.send_world(header, world)?;
+        self.outputs.send_particles(header, &frame.particles)?;
         self.outputs.send_density(Density {
             real_time_factor: status.real_time_factor,
             rejected_inputs: status.rejected_inputs,
@@ -539,7 +525,7 @@ impl Sink for Iox2Sink {
         "iox2"
     }
 
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         if self.last_cleanup.elapsed() >= CLEANUP_PERIOD {
             self.last_cleanup = Instant::now();
             let (cleaned, failed) = cleanup_dead_nodes(&self.node);
@@ -547,7 +533,7 @@ impl Sink for Iox2Sink {
                 log::info!("iceoryx2: removed {cleaned} dead nodes ({failed} failed)");
             }
         }
-        self.publish_frame(frame, status, world)
+        self.publish_frame(frame, status)
             .map_err(|message| SinkError {
                 sink: "iox2",
                 message,

@@ -28,7 +28,7 @@ use crate::msgs::{
     Time,
 };
 use crate::node::{Input, Sink, SinkError, Status};
-use crate::sim::World;
+use crate::sim::{SceneParams, World};
 use crate::transport::bag::{self, BagInfo, BagTopic};
 
 /// Default chunk size, bytes (uncompressed): about one 96k-particle cloud, so a crash
@@ -193,6 +193,9 @@ pub enum RecordError {
     /// A message could not be encoded.
     #[error("cannot encode a message: {0}")]
     Encode(#[from] msgs::CdrError),
+    /// The scene to record is not one a reader could re-simulate.
+    #[error(transparent)]
+    Scene(#[from] crate::config::SceneError),
     /// The bag directory could not be made or its metadata written.
     #[error(transparent)]
     Bag(#[from] bag::BagError),
@@ -249,6 +252,8 @@ pub struct Recorder {
     log_span: Option<(u64, u64)>,
     /// The bag directory, when recording one.
     bag_dir: Option<PathBuf>,
+    /// The recorded scene, for the markers (the basin and the faucet).
+    scene: SceneParams,
 }
 
 fn now_ns() -> u64 {
@@ -267,6 +272,8 @@ impl Recorder {
         options: RecorderOptions,
     ) -> Result<Self, RecordError> {
         let path = path.as_ref().to_path_buf();
+        // Refused before the file exists.
+        crate::config::parse_recorded_scene(&info.scene_text)?;
         let file = File::create(&path).map_err(|source| RecordError::Create {
             path: path.clone(),
             source,
@@ -282,6 +289,7 @@ impl Recorder {
         options: RecorderOptions,
     ) -> Result<Self, RecordError> {
         let path = path.into();
+        let scene = crate::config::parse_recorded_scene(&info.scene_text)?;
         let werr = |e: mcap::McapError| RecordError::Write {
             path: path.clone(),
             message: e.to_string(),
@@ -383,6 +391,7 @@ impl Recorder {
             topics,
             log_span: None,
             bag_dir: None,
+            scene,
         })
     }
 
@@ -497,12 +506,7 @@ impl Recorder {
     }
 
     /// Records one frame: `/clock` and `/fountain/density` always, the others when due.
-    pub fn record(
-        &mut self,
-        frame: &Frame,
-        status: &Status,
-        world: &World,
-    ) -> Result<(), RecordError> {
+    pub fn record(&mut self, frame: &Frame, status: &Status) -> Result<(), RecordError> {
         let t = frame.diagnostics.time;
         let stamp = frame.sim_time_ns();
         let header = Header {
@@ -546,7 +550,8 @@ impl Recorder {
             t,
             1.0 / self.options.markers_rate_hz,
         ) {
-            self.write(c.markers, lt, &markers_message(world, header))?;
+            let markers = markers_message(&self.scene, header);
+            self.write(c.markers, lt, &markers)?;
         }
         self.frames += 1;
         Ok(())
@@ -612,12 +617,12 @@ impl Sink for Recorder {
     fn name(&self) -> &'static str {
         "mcap"
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         if self.failed.is_some() {
             // Reported once already; the simulation goes on without the recording.
             return Ok(());
         }
-        self.record(frame, status, world).map_err(sink_err)
+        self.record(frame, status).map_err(sink_err)
     }
     fn applied(&mut self, input: &Input) {
         if self.failed.is_none()

@@ -5,6 +5,7 @@ pub mod bag;
 pub mod iox2;
 pub mod iox2_notes;
 pub mod mcap;
+pub mod notes;
 pub mod replay;
 pub mod ros2;
 pub mod ros2_notes;

@@ -28,9 +28,10 @@ use ros2_client::{
 
 use crate::config::node::{DiscoveryRange, NodeConfig};
 use crate::frame::Frame;
+use crate::msgs::build::{density_message, diagnostics_message, markers_message, point_cloud};
 use crate::msgs::{self, *};
 use crate::node::{Inbox, Input, Rejection, Sink, SinkError, Status, inputs};
-use crate::sim::World;
+use crate::sim::{SceneParams, World};
 use serde::Serialize;
 
 /// Why the adapter could not start.
@@ -451,6 +452,8 @@ pub struct Ros2Sink {
     services: Vec<(ServiceKind, Server<TriggerRequest, TriggerResponse>)>,
     params: mpsc::Receiver<Result<Input, Rejection>>,
     frame_id: String,
+    /// The scene, for the markers (the basin and the faucet).
+    scene: SceneParams,
     decimation: usize,
     diagnostics_period: f64,
     markers_period: f64,
@@ -603,6 +606,7 @@ impl Ros2Sink {
             services,
             params,
             frame_id: r.frame_id.clone(),
+            scene: world.params().clone(),
             decimation: config.points.decimation as usize,
             diagnostics_period: 1.0 / r.diagnostics_rate_hz,
             markers_period: 1.0 / r.markers_rate_hz,
@@ -678,19 +682,12 @@ fn parameter_input(name: &str, value: &ParameterValue, jitter: f32) -> Result<In
     }
 }
 
-// The message builders live beside the messages; the DDS adapter, MCAP, render and
-// replay share them.
-pub use crate::msgs::build::{
-    ERROR_MEAN_ERROR, WARN_MEAN_ERROR, density_message, diagnostics_message, markers_message,
-    particles_from_cloud, point_cloud,
-};
-
 impl Sink for Ros2Sink {
     fn name(&self) -> &'static str {
         "ros2"
     }
 
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         let t = frame.diagnostics.time;
         let header = Header {
             stamp: Time::from_nanos(frame.sim_time_ns()),
@@ -722,7 +719,7 @@ impl Sink for Ros2Sink {
         }
         if self.due(MARKERS, t, self.markers_period) {
             self.outputs
-                .send(Output::Markers(markers_message(world, header)))?;
+                .send(Output::Markers(markers_message(&self.scene, header)))?;
         }
         Ok(())
     }

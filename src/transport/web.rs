@@ -952,7 +952,7 @@ impl Sink for WebSink {
         "web"
     }
 
-    fn publish(&mut self, frame: &Frame, status: &Status, _world: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         self.last = frame.diagnostics;
         if self.server.clients() == 0 {
             return Ok(());

@@ -1,0 +1,56 @@
+//! The note publishers of `fountain notes`: the transports a note source publishes on,
+//! and the paced publisher over them.
+
+use super::iox2_notes::Iox2NoteSink;
+use super::ros2_notes::{DEFAULT_MATCH_WAIT, Ros2NoteSink};
+use crate::config::NodeConfig;
+use crate::music::sink::SystemClock;
+use crate::music::{Fanout, NoteSink, Paced, SinkError};
+
+/// A transport `fountain notes` publishes on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoteTransport {
+    /// `/<ros2.namespace>/<ros2.name>/note` (default `/fountain/note`), `ROS_DOMAIN_ID`,
+    /// 127.0.0.1 only.
+    Ros2,
+    /// `<iox2.prefix>/note` (default `fountain/note`), iceoryx2 shared memory.
+    Iox2,
+}
+
+/// Opens the real-time publisher: [`Paced`] over a publisher on the note topic or service
+/// of the node `config` describes, for each of `transports` (one [`Fanout`] when more
+/// than one), each after waiting up to [`DEFAULT_MATCH_WAIT`] for the node to subscribe.
+pub fn note_publisher(
+    config: &NodeConfig,
+    transports: &[NoteTransport],
+) -> Result<Box<dyn NoteSink>, SinkError> {
+    let mut sinks: Vec<Box<dyn NoteSink>> = Vec::new();
+    let mut seen = Vec::new();
+    for t in transports {
+        if seen.contains(t) {
+            continue;
+        }
+        seen.push(*t);
+        let sink: Box<dyn NoteSink> = match t {
+            NoteTransport::Ros2 => Box::new(
+                Ros2NoteSink::create(config, DEFAULT_MATCH_WAIT)
+                    .map_err(|e| SinkError::Transport(e.to_string()))?,
+            ),
+            NoteTransport::Iox2 => Box::new(
+                Iox2NoteSink::create(config, DEFAULT_MATCH_WAIT)
+                    .map_err(|e| SinkError::Transport(e.to_string()))?,
+            ),
+        };
+        sinks.push(sink);
+    }
+    let inner: Box<dyn NoteSink> = match sinks.len() {
+        0 => {
+            return Err(SinkError::Transport(
+                "no transport to publish the notes on".into(),
+            ));
+        }
+        1 => sinks.pop().expect("one sink"),
+        _ => Box::new(Fanout(sinks)),
+    };
+    Ok(Box::new(Paced::new(inner, SystemClock::default())))
+}
