@@ -100,7 +100,7 @@ fn record(
 
 fn main() -> Result<(), BoxError> {
     let o = options()?;
-    let scene = fountain::config::load_scene(&o.scene)?;
+    let scene = fountain::config::load_scene(&o.scene)?.sim;
     let info = RecordingInfo {
         scene_text: std::fs::read_to_string(&o.scene)?,
         scene_path: o.scene.clone(),

@@ -419,7 +419,7 @@ fn run() -> Result<(), BoxError> {
     );
     let mut ratios = Vec::new();
     for scene in &o.scenes {
-        let mut world = World::new(fountain::config::load_scene(scene)?)?;
+        let mut world = World::new(fountain::config::load_scene(scene)?.sim)?;
         world.step();
         let mut frame = Frame::default();
         frame.capture(&world);

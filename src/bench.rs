@@ -214,11 +214,12 @@ impl Sink for StageSum {
     }
 }
 
-/// Runs `world` in the node's own loop ([`Node`]) as fast as possible for `seconds` of
+/// Runs `world` (with the scene's `music`) in the node's own loop ([`Node`]) as fast as possible for `seconds` of
 /// simulated time, publishing to `sinks`, and measures it. `rss` is the resident memory
 /// before the world was built and once it was.
 pub fn realtime(
     world: World,
+    music: crate::music::MusicParams,
     sinks: Vec<Box<dyn Sink>>,
     seconds: f64,
     rss: [u64; 2],
@@ -235,6 +236,7 @@ pub fn realtime(
             ..Default::default()
         },
         max_steps: Some(steps),
+        music,
         ..Default::default()
     };
     let mut node = Node::new(world, SystemClock::default(), options);

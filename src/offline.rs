@@ -5,7 +5,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use crate::frame::{Frame, Particle};
-use crate::music::Conductor;
+use crate::music::{Conductor, MusicParams};
 use crate::node::{Sink, SinkError, Status};
 use crate::sim::{Health, SceneParams, StepDiagnostics};
 
@@ -211,10 +211,10 @@ pub struct JetLog {
 }
 
 impl JetLog {
-    /// A log of `scene`'s score, starting from `start` (the frame before the first step);
+    /// A log of the score `music` played on `scene`, starting from `start` (the frame before the first step);
     /// `None` when the scene has no score.
-    pub fn new(scene: &SceneParams, start: &Frame) -> Option<Self> {
-        let conductor = Conductor::from_scene(scene)?;
+    pub fn new(music: &MusicParams, scene: &SceneParams, start: &Frame) -> Option<Self> {
+        let conductor = Conductor::from_scene(music, scene)?;
         let axis = scene.faucet_center();
         Some(Self {
             conductor,

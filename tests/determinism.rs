@@ -18,7 +18,7 @@ fn run_with(path: Path, threads: usize, steps: u64, seed: u64) -> Frame {
         .num_threads(threads)
         .build()
         .unwrap();
-    let mut scene = load_scene("config/small.toml").unwrap();
+    let mut scene = load_scene("config/small.toml").unwrap().sim;
     scene.seed = seed;
     let mut world = World::new(scene).unwrap().with_simd_path(path);
     pool.install(|| {

@@ -27,7 +27,7 @@ fn check_frame(world: &World, basin: &Basin, frame: &mut Frame) {
 
 #[test]
 fn a_falling_block_settles_at_rest_density_and_stays_in_the_box() {
-    let mut scene = load_scene("config/falling_cube.toml").unwrap();
+    let mut scene = load_scene("config/falling_cube.toml").unwrap().sim;
     // 16 × 16 × 16 particles, 0.7 m above the floor of a smaller basin.
     scene.basin.max = [3.0, 3.0, 3.0];
     scene.fluid.blocks = vec![Block {

@@ -8,7 +8,7 @@ use fountain::sim::World;
 /// Runs the small scene at a constant pump speed; returns the highest particle seen and
 /// the number of particles that were above 1 m and are back below 0.6 m at the end.
 fn jet(speed: f32, steps: u64) -> (f32, usize) {
-    let mut scene = load_scene("config/small.toml").unwrap();
+    let mut scene = load_scene("config/small.toml").unwrap().sim;
     scene.fountain.speed = speed;
     scene.fountain.jitter = 0.0;
     scene.fluid.blocks.truncate(1); // just the pool
@@ -55,7 +55,7 @@ fn a_faster_pump_throws_water_higher() {
 
 #[test]
 fn with_the_pump_off_the_pool_stays_low() {
-    let mut scene = load_scene("config/small.toml").unwrap();
+    let mut scene = load_scene("config/small.toml").unwrap().sim;
     scene.fountain.enabled = false;
     scene.fluid.blocks.truncate(1);
     let mut world = World::new(scene).unwrap();

@@ -37,7 +37,9 @@ fn recording(zstd: bool) -> &'static [u8] {
     let cell = if zstd { &ZSTD } else { &PLAIN };
     cell.get_or_init(|| {
         let text = std::fs::read_to_string("config/small.toml").unwrap();
-        let scene = fountain::config::parse_scene(&text, Path::new("small")).unwrap();
+        let scene = fountain::config::parse_scene(&text, Path::new("small"))
+            .unwrap()
+            .sim;
         let path =
             std::env::temp_dir().join(format!("fountain-fuzz-{}-{zstd}.mcap", std::process::id()));
         let info = RecordingInfo {
@@ -231,7 +233,7 @@ proptest! {
         let f = &files[file % files.len()];
         let text = String::from_utf8_lossy(&apply(&std::fs::read(f).unwrap(), &m)).into_owned();
         if let Ok(scene) = fountain::config::parse_scene(&text, f) {
-            let _ = World::new(scene);
+            let _ = World::new(scene.sim);
         }
         let _ = fountain::config::parse_node_config(&text, f);
         let _ = fountain::music::score::parse_score(&text, f);

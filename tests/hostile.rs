@@ -875,7 +875,7 @@ fn issue_17_case_11_rejections_are_logged_at_most_once_a_second_per_reason_and_c
     use fountain::node::{MockClock, Node, NodeOptions};
     log::set_logger(&CAPTURE).unwrap();
     log::set_max_level(log::LevelFilter::Warn);
-    let scene = fountain::config::load_scene(SCENE).unwrap();
+    let scene = fountain::config::load_scene(SCENE).unwrap().sim;
     let clock = MockClock::default();
     let mut options = NodeOptions::default();
     options.pacing.real_time = false;

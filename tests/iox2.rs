@@ -20,7 +20,7 @@ use iceoryx2::prelude::*;
 
 fn small_world() -> World {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/small.toml");
-    World::new(fountain::config::load_scene(path).unwrap()).unwrap()
+    World::new(fountain::config::load_scene(path).unwrap().sim).unwrap()
 }
 
 fn config(prefix: &str) -> NodeConfig {
@@ -196,7 +196,7 @@ fn the_note_publisher_drives_the_pump() {
     let density = density_subscriber(&reader, &names);
     // The node's note subscriber exists already: no waiting.
     let mut notes = Iox2NoteSink::create(&config(&p), Duration::from_secs(5)).unwrap();
-    let mapping = node.world().params().music.mapping();
+    let mapping = node.music().mapping();
     for pitch in [60.0, 72.0] {
         let n = music::Note {
             time: 0.0,
@@ -252,7 +252,7 @@ fn a_note_publisher_started_first_finds_the_node() {
         duration: 0.0,
     };
     notes.send(&n).unwrap();
-    let want = node.world().params().music.mapping().pitch_speed(84.0);
+    let want = node.music().mapping().pitch_speed(84.0);
     for _ in 0..60 {
         assert!(node.turn());
     }

@@ -727,7 +727,7 @@ impl Sink for StatusLog {
 
 #[test]
 fn a_write_failure_mid_run_stops_the_recording_with_an_error_while_the_simulation_goes_on() {
-    let scene = fountain::config::load_scene(SCENE).unwrap();
+    let scene = fountain::config::load_scene(SCENE).unwrap().sim;
     let world = fountain::sim::World::new(scene).unwrap();
     let disk = FillingDisk {
         data: Default::default(),

@@ -4,14 +4,15 @@
 
 use std::path::Path;
 
-use fountain::config::{SceneError, load_scene, parse_scene};
+use fountain::config::{Scene, SceneError, load_scene, parse_scene};
 use fountain::music::{Conductor, Note};
-use fountain::sim::{SceneParams, World};
+use fountain::sim::World;
 
 /// Steps `world` with its conductor; calls `each` after every step.
-fn play(scene: SceneParams, steps: u64, mut each: impl FnMut(&World, &Conductor)) -> World {
-    let mut conductor = Conductor::from_scene(&scene).expect("the scene has a score");
-    let mut world = World::new(scene).unwrap();
+fn play(scene: Scene, steps: u64, mut each: impl FnMut(&World, &Conductor)) -> World {
+    let mut conductor =
+        Conductor::from_scene(&scene.music, &scene.sim).expect("the scene has a score");
+    let mut world = World::new(scene.sim).unwrap();
     for _ in 0..steps {
         let t = world.time();
         world.set_pump(conductor.advance(t)).unwrap();
@@ -62,7 +63,7 @@ fn a_higher_note_throws_the_jet_higher_in_the_musical_fountain() {
         .chain(scene.music.notes.iter().copied().find(|n| n.pitch == 72.0))
         .collect();
     let end = rising.last().unwrap().time + 1.0;
-    let steps = (end / scene.time.dt as f64).round() as u64;
+    let steps = (end / scene.sim.time.dt as f64).round() as u64;
     // the jet's top in the second half of each note: the water it throws takes v/g ≈ 1 s
     // to climb, so the first half still shows the note before
     let mut tops = vec![0.0f32; rising.len()];
@@ -139,7 +140,7 @@ fn the_jet_responds_to_a_note_within_a_step_and_its_top_follows() {
     // particles differ is when the jet responds; when the top of the jet differs, the
     // new water has overtaken the old.
     let mut base = load_scene("config/musical_fountain.toml").unwrap();
-    let dt = base.time.dt as f64;
+    let dt = base.sim.time.dt as f64;
     let change_at = 1.0;
     base.music.notes = vec![Note {
         time: 0.0,
@@ -155,7 +156,7 @@ fn the_jet_responds_to_a_note_within_a_step_and_its_top_follows() {
         duration: 0.0,
     });
     let steps = 150;
-    let trace = |scene: SceneParams| {
+    let trace = |scene: Scene| {
         let mut out = Vec::new();
         play(scene, steps, |w, c| {
             out.push((w.time(), c.speed(), w.positions_by_id(), jet_top(w)))
@@ -248,7 +249,7 @@ fn a_midi_file_in_a_scene_is_found_beside_the_scene_and_played() {
         .map(|n| (n.time, n.pitch))
         .collect();
     assert_eq!(got, vec![(0.0, 60.0), (0.5, 64.0), (1.0, -1.0)]);
-    World::new(scene).unwrap();
+    World::new(scene.sim).unwrap();
 
     std::fs::write(d.join("tunes/two.mid"), b"not a midi file").unwrap();
     let e = load_scene(&scene_path).unwrap_err();

@@ -26,7 +26,9 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn steady_state_steps_do_not_allocate() {
-    let scene = fountain::config::load_scene("config/small.toml").unwrap();
+    let scene = fountain::config::load_scene("config/small.toml")
+        .unwrap()
+        .sim;
     let mut world = fountain::sim::World::new(scene).unwrap();
     let mut frame = fountain::frame::Frame::default();
     let pool = rayon::ThreadPoolBuilder::new()

@@ -13,7 +13,7 @@ fn every_scene_in_config_loads_and_builds() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") && !path.ends_with("node.toml") {
             let scene = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
-            World::new(scene).unwrap();
+            World::new(scene.sim).unwrap();
             seen += 1;
         }
     }
@@ -22,9 +22,9 @@ fn every_scene_in_config_loads_and_builds() {
 
 #[test]
 fn the_paper_scenes_have_the_papers_numbers() {
-    let cube = World::new(load_scene("config/falling_cube.toml").unwrap()).unwrap();
+    let cube = World::new(load_scene("config/falling_cube.toml").unwrap().sim).unwrap();
     assert_eq!(cube.len(), 96_000);
-    let f = load_scene("config/fountain.toml").unwrap();
+    let f = load_scene("config/fountain.toml").unwrap().sim;
     assert_eq!(
         (
             f.basin.max[0] - f.basin.min[0],
@@ -37,9 +37,9 @@ fn the_paper_scenes_have_the_papers_numbers() {
         (0.15, 10.0, 5.0)
     );
     assert_eq!(f.faucet_center(), [4.725, 2.925]);
-    let c = load_scene("config/fountain_constant.toml").unwrap();
+    let c = load_scene("config/fountain_constant.toml").unwrap().sim;
     assert_eq!((c.fountain.speed, c.fountain.jitter), (15.0, 0.0));
-    let dam = load_scene("config/dam_break.toml").unwrap();
+    let dam = load_scene("config/dam_break.toml").unwrap().sim;
     let col = &dam.fluid.blocks[0];
     assert_eq!(
         col.max[2] - col.min[2],
@@ -133,7 +133,7 @@ fn a_missing_file_is_a_read_error() {
 
 #[test]
 fn the_pump_refuses_bad_settings_and_keeps_the_old_one() {
-    let mut world = World::new(load_scene("config/small.toml").unwrap()).unwrap();
+    let mut world = World::new(load_scene("config/small.toml").unwrap().sim).unwrap();
     let before = world.pump();
     for (speed, jitter) in [
         (f32::NAN, 0.0),

@@ -190,7 +190,7 @@ fn bench_step(args: BenchStepArgs) -> Result<()> {
                     seed: None,
                     threads: Some(threads),
                 };
-                let mut world = load_world(&world_args)?;
+                let (mut world, _) = load_world(&world_args)?;
                 if choice == PathChoice::Portable {
                     world = world.with_simd_path(Path::Portable);
                 }
@@ -268,7 +268,7 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
     );
     for scene in &args.scenes {
         let rss = resident_bytes();
-        let world = load_world(&WorldArgs {
+        let (world, music) = load_world(&WorldArgs {
             scene: scene.clone(),
             seed: None,
             threads: args.threads,
@@ -301,7 +301,7 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
             );
             sinks.push(Box::new(web));
         }
-        let mut run = realtime(world, sinks, args.seconds, rss).map_err(|errors| {
+        let mut run = realtime(world, music, sinks, args.seconds, rss).map_err(|errors| {
             let all: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
             anyhow::anyhow!("a sink failed: {}", all.join("; "))
         })?;
@@ -347,7 +347,7 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
 
 fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
     use fountain::validation::{MARTIN_MOYCE_N2_2, rms_deviation, run_dam_break};
-    let scene = fountain::config::load_scene(&args.scene)?;
+    let scene = fountain::config::load_scene(&args.scene)?.sim;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let series = run_dam_break(scene.clone(), args.frames)?;
@@ -409,7 +409,7 @@ fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
 
 fn bench_trade(args: BenchTradeArgs) -> Result<()> {
     use fountain::trade::{Observable, TradePoint, configure, run};
-    let scene = fountain::config::load_scene(&args.scene)?;
+    let scene = fountain::config::load_scene(&args.scene)?.sim;
     let observable = Observable::of(&scene)?;
     let duration = args.duration.unwrap_or(match observable {
         Observable::JetHeight { .. } => 1.0,

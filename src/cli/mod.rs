@@ -17,6 +17,8 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use fountain::config::Scene;
+use fountain::music::MusicParams;
 use fountain::ros_args::RosArgs;
 use fountain::sim::{MonotonicClock, World};
 use fountain::transport::mcap::ChunkCompression;
@@ -80,7 +82,7 @@ pub struct RecordArgs {
     #[arg(long, default_value_t = fountain::transport::mcap::DEFAULT_CHUNK_SIZE)]
     pub chunk_size: u64,
     /// Chunk compression: zstd (smallest), lz4 (faster), none (fastest). zstd takes
-    /// ~45 ms to write a 96k-particle frame, longer than a 60 Hz frame lasts (README).
+    /// ~45 ms to write a 96k-particle frame, longer than a 60 Hz frame lasts (docs/MANUAL.md).
     #[arg(long, value_enum, default_value_t = ChunkCompression::Zstd)]
     pub compression: ChunkCompression,
     /// The same as `--compression none`.
@@ -202,12 +204,17 @@ pub(super) fn recorder(
     path: &std::path::Path,
     world_args: &WorldArgs,
     world: &World,
+    music: &MusicParams,
     record: &RecordArgs,
     mut options: fountain::transport::mcap::RecorderOptions,
     bag: bool,
 ) -> Result<fountain::transport::mcap::Recorder> {
     use fountain::transport::mcap::{Recorder, RecordingInfo};
-    let scene_text = fountain::config::recorded_scene_text(&world_args.scene, world.params())?;
+    let scene = Scene {
+        sim: world.params().clone(),
+        music: music.clone(),
+    };
+    let scene_text = fountain::config::recorded_scene_text(&world_args.scene, &scene)?;
     options.chunk_size = record.chunk_size.max(1);
     options.compression = record.chunk_compression();
     let info = RecordingInfo {
@@ -241,7 +248,7 @@ pub(super) fn global_pool(threads: Option<u32>) -> Result<()> {
         .context("cannot start the worker threads")
 }
 
-pub(super) fn load_world(args: &WorldArgs) -> Result<World> {
+pub(super) fn load_world(args: &WorldArgs) -> Result<(World, MusicParams)> {
     load_world_at(args, None)
 }
 
@@ -249,15 +256,16 @@ pub(super) fn load_world(args: &WorldArgs) -> Result<World> {
 pub(super) fn load_world_at(
     args: &WorldArgs,
     quality: Option<fountain::sim::Quality>,
-) -> Result<World> {
-    let mut scene = fountain::config::load_scene(&args.scene)?;
+) -> Result<(World, MusicParams)> {
+    let Scene { mut sim, music } = fountain::config::load_scene(&args.scene)?;
     if let Some(seed) = args.seed {
-        scene.seed = seed;
+        sim.seed = seed;
     }
     if let Some(q) = quality {
-        q.apply(&mut scene);
+        q.apply(&mut sim);
     }
-    Ok(World::new(scene)?.with_clock(Arc::new(MonotonicClock::default())))
+    let world = World::new(sim)?.with_clock(Arc::new(MonotonicClock::default()));
+    Ok((world, music))
 }
 
 /// What `run` and `replay` (onto ROS 2) start with: the node's log filter, and the node

@@ -170,7 +170,7 @@ pub(super) fn render(args: RenderArgs) -> Result<()> {
                 steps - 1
             );
         }
-        let world = load_world(&WorldArgs {
+        let (world, _) = load_world(&WorldArgs {
             scene,
             seed: args.seed,
             threads: args.threads,

@@ -176,7 +176,8 @@ fn replay_ros2(
         let scene = rec
             .metadata
             .get("scene")
-            .and_then(|t| fountain::config::parse_recorded_scene(t).ok());
+            .and_then(|t| fountain::config::parse_recorded_scene(t).ok())
+            .map(|s| s.sim);
         let w = fountain::transport::web::WebTarget::create(&config.web, scene.as_ref())
             .context("cannot start the web view")?;
         log::info!("web view at {}", w.server().url());

@@ -93,7 +93,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
         .context("invalid node settings")?;
     let start_params = ros.parameters(&fqn).context("invalid --ros-args")?;
     global_pool(args.world.threads)?;
-    let world = load_world(&args.world)?;
+    let (world, music) = load_world(&args.world)?;
     // Start values of the parameters pass the live parameter services' checks, or the
     // node does not start.
     let mut start_inputs = Vec::new();
@@ -127,6 +127,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
         start_paused: args.paused,
         points_rate_hz: config.points.rate_hz,
         governor: config.governor.clone(),
+        music: music.clone(),
         ..Default::default()
     };
     let sink = if config.ros2.enabled {
@@ -152,6 +153,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
                 path,
                 &args.world,
                 &world,
+                &music,
                 &args.record_options,
                 options,
                 bag,

@@ -67,7 +67,7 @@ pub struct SimulateArgs {
 
 pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
     global_pool(args.world.threads)?;
-    let world = load_world_at(&args.world, args.quality)?;
+    let (world, music) = load_world_at(&args.world, args.quality)?;
     // Open the outputs before the first step, so a bad path fails at once.
     let csv = args
         .diagnostics
@@ -79,6 +79,7 @@ pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
             path,
             &args.world,
             &world,
+            &music,
             &args.record,
             Default::default(),
             false,
@@ -88,6 +89,7 @@ pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
     let mut options = NodeOptions {
         max_steps: Some(args.steps),
         points_rate_hz: args.points_rate,
+        music,
         ..Default::default()
     };
     // Without the governor: as fast as possible. With it: paced to real time, as the node.
@@ -108,7 +110,8 @@ pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
         node.add_sink(Box::new(timed));
         recorded = Some((path, rec, write_cost));
     }
-    let jet = JetLog::new(node.world().params(), node.frame()).map(|j| Rc::new(RefCell::new(j)));
+    let jet = JetLog::new(node.music(), node.world().params(), node.frame())
+        .map(|j| Rc::new(RefCell::new(j)));
     if let Some(jet) = &jet {
         node.add_sink(Box::new(jet.clone()));
     }

@@ -1,4 +1,5 @@
-//! Scene files: strict TOML mapped onto [`SceneParams`], validated.
+//! Scene files: strict TOML mapped onto a [`Scene`] (the simulation's [`SceneParams`]
+//! and the [`MusicParams`] that drive its pump), validated.
 //!
 //! Every error names the file; a parse error gives the line and the key, a value out of
 //! range gives the key and the allowed range.
@@ -8,7 +9,110 @@ pub mod node;
 pub use node::{NodeConfig, NodeConfigError, load_node_config, parse_node_config};
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Serialize};
+
+use crate::music::MusicParams;
+use crate::sim::params::{
+    BasinParams, FluidParams, FountainParams, SolverParams, TensileParams, TimeParams,
+    ViscosityParams, VorticityParams,
+};
 use crate::sim::{InvalidParam, SceneParams};
+
+/// What a scene file describes: the simulation (the core's [`SceneParams`], which knows
+/// no music) and the music that drives its pump.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scene {
+    /// Everything the simulation core takes.
+    pub sim: SceneParams,
+    /// How notes drive the pump, and the score to play (`[music]`; default: no score).
+    pub music: MusicParams,
+}
+
+impl Scene {
+    /// Checks every value against its allowed range (the simulation's, then the music's
+    /// against the pump's jitter); the error names the key.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        self.sim.validate()?;
+        self.music.validate(self.sim.fountain.jitter)
+    }
+}
+
+/// A scene file's tables as written: [`SceneParams`]'s tables and `[music]` side by side
+/// (each documented on its struct), so one strict parse gives the line and key of a bad
+/// value.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct SceneFile {
+    name: String,
+    seed: u64,
+    gravity: [f32; 3],
+    time: TimeParams,
+    basin: BasinParams,
+    fluid: FluidParams,
+    solver: SolverParams,
+    tensile: TensileParams,
+    vorticity: VorticityParams,
+    viscosity: ViscosityParams,
+    fountain: FountainParams,
+    music: MusicParams,
+}
+
+impl Default for SceneFile {
+    fn default() -> Self {
+        Scene::default().into()
+    }
+}
+
+impl From<SceneFile> for Scene {
+    fn from(f: SceneFile) -> Self {
+        Self {
+            sim: SceneParams {
+                name: f.name,
+                seed: f.seed,
+                gravity: f.gravity,
+                time: f.time,
+                basin: f.basin,
+                fluid: f.fluid,
+                solver: f.solver,
+                tensile: f.tensile,
+                vorticity: f.vorticity,
+                viscosity: f.viscosity,
+                fountain: f.fountain,
+            },
+            music: f.music,
+        }
+    }
+}
+
+impl From<Scene> for SceneFile {
+    fn from(s: Scene) -> Self {
+        let p = s.sim;
+        Self {
+            name: p.name,
+            seed: p.seed,
+            gravity: p.gravity,
+            time: p.time,
+            basin: p.basin,
+            fluid: p.fluid,
+            solver: p.solver,
+            tensile: p.tensile,
+            vorticity: p.vorticity,
+            viscosity: p.viscosity,
+            fountain: p.fountain,
+            music: s.music,
+        }
+    }
+}
+
+/// Parses scene TOML into a [`Scene`] (not validated).
+fn from_toml(text: &str) -> Result<Scene, toml::de::Error> {
+    toml::from_str::<SceneFile>(text).map(Scene::from)
+}
+
+/// The scene as scene-file TOML.
+pub fn scene_to_toml(scene: &Scene) -> Result<String, toml::ser::Error> {
+    toml::to_string(&SceneFile::from(scene.clone()))
+}
 
 /// Why a scene file could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -59,8 +163,8 @@ pub enum SceneError {
 /// relative `music.midi` is resolved against its folder. A `music.midi` file is read
 /// here and its melody replaces the path in `music.notes`, so the simulation core
 /// never touches a file.
-pub fn parse_scene(text: &str, path: &Path) -> Result<SceneParams, SceneError> {
-    let mut scene: SceneParams = toml::from_str(text).map_err(|e| SceneError::Parse {
+pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let mut scene = from_toml(text).map_err(|e| SceneError::Parse {
         path: path.into(),
         message: e.to_string().trim_end().into(),
     })?;
@@ -87,7 +191,7 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneParams, SceneError> {
 /// may not name a file: a recording is self-contained, so `music.midi` (which would make a
 /// reader open a file of the recording's choosing) is refused; the recorder stores a MIDI
 /// melody as `music.notes`.
-pub fn parse_recorded_scene(text: &str) -> Result<SceneParams, SceneError> {
+pub fn parse_recorded_scene(text: &str) -> Result<Scene, SceneError> {
     let path = Path::new("(recorded scene)");
     let limit = crate::limits::MAX_TOML_BYTES;
     if text.len() as u64 > limit {
@@ -99,7 +203,7 @@ pub fn parse_recorded_scene(text: &str) -> Result<SceneParams, SceneError> {
             ),
         });
     }
-    let scene: SceneParams = toml::from_str(text).map_err(|e| SceneError::Parse {
+    let scene = from_toml(text).map_err(|e| SceneError::Parse {
         path: path.into(),
         message: e.to_string().trim_end().into(),
     })?;
@@ -122,17 +226,17 @@ pub fn parse_recorded_scene(text: &str) -> Result<SceneParams, SceneError> {
 /// or, when the file names a MIDI file, the scene it resolved to (the melody in
 /// `music.notes`), so that a recording is self-contained and no reader opens a file it
 /// names.
-pub fn recorded_scene_text(path: &Path, scene: &SceneParams) -> Result<String, SceneError> {
+pub fn recorded_scene_text(path: &Path, scene: &Scene) -> Result<String, SceneError> {
     let raw = crate::limits::read_bounded_text(path, crate::limits::MAX_TOML_BYTES, "a scene file")
         .map_err(|source| SceneError::Read {
             path: path.into(),
             source,
         })?;
-    let names_file = toml::from_str::<SceneParams>(&raw).is_ok_and(|s| s.music.midi.is_some());
+    let names_file = from_toml(&raw).is_ok_and(|s| s.music.midi.is_some());
     if !names_file {
         return Ok(raw);
     }
-    toml::to_string(scene).map_err(|source| SceneError::Write {
+    scene_to_toml(scene).map_err(|source| SceneError::Write {
         path: path.into(),
         source,
     })
@@ -140,7 +244,7 @@ pub fn recorded_scene_text(path: &Path, scene: &SceneParams) -> Result<String, S
 
 /// Reads, parses and validates a scene file (at most
 /// [`MAX_TOML_BYTES`](crate::limits::MAX_TOML_BYTES)).
-pub fn load_scene(path: impl AsRef<Path>) -> Result<SceneParams, SceneError> {
+pub fn load_scene(path: impl AsRef<Path>) -> Result<Scene, SceneError> {
     let path = path.as_ref();
     let text =
         crate::limits::read_bounded_text(path, crate::limits::MAX_TOML_BYTES, "a scene file")

@@ -1,6 +1,6 @@
 //! The conductor: plays a scene's score into the pump, one step at a time.
 
-use super::{Mapping, Note, NoteRejected, Slew, validate_note};
+use super::{Mapping, MusicParams, Note, NoteRejected, Slew, validate_note};
 use crate::sim::{Pump, SceneParams};
 
 /// The note sounding at time `t` in a score sorted by time: the last note that started
@@ -42,16 +42,17 @@ impl Conductor {
         }
     }
 
-    /// The conductor of a scene's score, or `None` when the scene has no notes (a MIDI
-    /// path must have been loaded into `music.notes` by the scene loader).
-    pub fn from_scene(scene: &SceneParams) -> Option<Self> {
-        (!scene.music.notes.is_empty()).then(|| Self::for_scene(scene))
+    /// The conductor of a score `music` for the simulation `scene`, or `None` when
+    /// there are no notes (a MIDI path must have been loaded into `music.notes` by the
+    /// scene loader).
+    pub fn from_scene(music: &MusicParams, scene: &SceneParams) -> Option<Self> {
+        (!music.notes.is_empty()).then(|| Self::for_scene(music, scene))
     }
 
-    /// A conductor with the scene's mapping, slew rate, jitter and step, and its score
-    /// (possibly empty: then [`push`](Self::push) live notes into it).
-    pub fn for_scene(scene: &SceneParams) -> Self {
-        let m = &scene.music;
+    /// A conductor with the mapping, slew rate and score of `music` (possibly empty: then
+    /// [`push`](Self::push) live notes into it), and the jitter and step of `scene`.
+    pub fn for_scene(music: &MusicParams, scene: &SceneParams) -> Self {
+        let m = music;
         Self::new(
             m.notes.clone(),
             m.mapping(),

@@ -248,6 +248,9 @@ pub struct NodeOptions {
     pub idle_poll: Duration,
     /// The real-time governor (default: off). Only a paced node uses it.
     pub governor: GovernorConfig,
+    /// The scene's music: the score played into the pump and the mapping live notes go
+    /// through (default: no score, the default mapping).
+    pub music: music::MusicParams,
 }
 
 impl Default for NodeOptions {
@@ -259,6 +262,7 @@ impl Default for NodeOptions {
             points_rate_hz: crate::config::node::DEFAULT_POINTS_RATE_HZ,
             idle_poll: Duration::from_millis(5),
             governor: GovernorConfig::default(),
+            music: music::MusicParams::default(),
         }
     }
 }
@@ -323,7 +327,7 @@ pub fn rejection_kind(r: &Rejection) -> String {
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
     pub fn new(mut world: World, clock: C, options: NodeOptions) -> Self {
-        let conductor = Conductor::for_scene(world.params());
+        let conductor = Conductor::for_scene(&options.music, world.params());
         let scene_iterations = world.params().solver.iterations;
         let g = &options.governor;
         let governor = (g.enabled && options.pacing.real_time).then(|| {
@@ -479,7 +483,7 @@ impl<C: NodeClock> Node<C> {
             Input::Reset => {
                 self.world.reset();
                 self.status.steps_taken = 0;
-                self.conductor = Conductor::for_scene(self.world.params());
+                self.conductor = Conductor::for_scene(&self.options.music, self.world.params());
                 self.music_on = !self.conductor.notes().is_empty();
                 self.status.pump_mode = PumpMode::Music;
                 self.frame.capture(&self.world);
@@ -663,6 +667,11 @@ impl<C: NodeClock> Node<C> {
             // The mapping is validated with the scene, so this is a bug, not bad input.
             log::warn!("music: {e}");
         }
+    }
+
+    /// The scene's music (its score and mapping).
+    pub fn music(&self) -> &music::MusicParams {
+        &self.options.music
     }
 
     /// The conductor (the scene's score and the live notes).

@@ -218,14 +218,14 @@ fn a_scene_without_a_score_keeps_its_pump_until_a_note_comes() {
         .queued
         .push(inputs::validate_note("t", 84.0, 1.0, 0.0));
     n.poll_inputs();
-    let mapping = n.world().params().music.mapping();
+    let mapping = n.music().mapping();
     assert_eq!(settle(&mut n), mapping.pitch_speed(84.0));
 }
 
 #[test]
 fn manual_mode_holds_and_music_mode_hands_back_to_notes() {
     let (mut n, probe, _) = node(NodeOptions::default());
-    let mapping = n.world().params().music.mapping();
+    let mapping = n.music().mapping();
     let note = |p| inputs::validate_note("t", p, 1.0, 0.0);
     probe.borrow_mut().queued.push(note(72.0));
     n.poll_inputs();
@@ -251,7 +251,7 @@ fn manual_mode_holds_and_music_mode_hands_back_to_notes() {
 #[test]
 fn a_note_with_a_duration_ends() {
     let (mut n, probe, _) = node(NodeOptions::default());
-    let mapping = n.world().params().music.mapping();
+    let mapping = n.music().mapping();
     probe
         .borrow_mut()
         .queued
@@ -465,7 +465,9 @@ fn a_user_iteration_count_becomes_the_governors_ceiling() {
 fn a_governed_run_recorded_to_mcap_resimulates_exactly() {
     use crate::transport::mcap::{Recorder, RecorderOptions, Recording, RecordingInfo, resimulate};
     let text = std::fs::read_to_string("config/small.toml").unwrap();
-    let scene = crate::config::parse_scene(&text, std::path::Path::new("small")).unwrap();
+    let scene = crate::config::parse_scene(&text, std::path::Path::new("small"))
+        .unwrap()
+        .sim;
     let clock = MockClock::default();
     let machine = Rc::new(RefCell::new(Machine::default()));
     let mut n = Node::new(

@@ -76,6 +76,7 @@ impl RecordingFrames {
             crate::config::parse_recorded_scene(text)
                 .map_err(|e| log::warn!("{}: the recorded scene: {e}", path.display()))
                 .ok()
+                .map(|s| s.sim)
         });
         let density_topic = format!("{prefix}/density");
         let diagnostics = if rec.messages.iter().any(|m| m.topic == density_topic) {

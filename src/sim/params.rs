@@ -44,8 +44,6 @@ pub struct SceneParams {
     pub viscosity: ViscosityParams,
     /// The faucet at the centre of the basin floor.
     pub fountain: FountainParams,
-    /// How notes drive the pump, and the score to play (default: no score).
-    pub music: crate::music::MusicParams,
 }
 
 impl Default for SceneParams {
@@ -62,7 +60,6 @@ impl Default for SceneParams {
             vorticity: VorticityParams::default(),
             viscosity: ViscosityParams::default(),
             fountain: FountainParams::default(),
-            music: crate::music::MusicParams::default(),
         }
     }
 }
@@ -532,7 +529,6 @@ impl SceneParams {
             e.key = format!("fountain.{}", e.key);
             e
         })?;
-        self.music.validate(p.jitter)?;
         super::budget::check(self).map_err(|e| InvalidParam {
             key: "fluid.blocks".into(),
             value: format!("{} blocks", self.fluid.blocks.len()),

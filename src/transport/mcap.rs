@@ -289,7 +289,7 @@ impl Recorder {
         options: RecorderOptions,
     ) -> Result<Self, RecordError> {
         let path = path.into();
-        let scene = crate::config::parse_recorded_scene(&info.scene_text)?;
+        let scene = crate::config::parse_recorded_scene(&info.scene_text)?.sim;
         let werr = |e: mcap::McapError| RecordError::Write {
             path: path.clone(),
             message: e.to_string(),
@@ -1367,9 +1367,12 @@ pub fn resimulate(rec: &Recording) -> Result<ResimReport, ResimError> {
     let prefix = rec.prefix();
     let mut scene =
         crate::config::parse_recorded_scene(text).map_err(|e| ResimError::Scene(e.to_string()))?;
-    scene.seed = seed;
-    let world = World::new(scene).map_err(|e| ResimError::Scene(e.to_string()))?;
-    let mut options = NodeOptions::default();
+    scene.sim.seed = seed;
+    let world = World::new(scene.sim).map_err(|e| ResimError::Scene(e.to_string()))?;
+    let mut options = NodeOptions {
+        music: scene.music,
+        ..NodeOptions::default()
+    };
     options.pacing.real_time = false;
     let mut node = Node::new(world, MockClock::default(), options);
 
