@@ -35,3 +35,8 @@ pub mod sim;
 pub mod trade;
 pub mod transport;
 pub mod validation;
+
+// The README's library example is a doc test too.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

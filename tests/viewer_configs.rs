@@ -1,5 +1,5 @@
-//! The viewer configurations in config/ parse and show what the README says they show:
-//! the Foxglove layout and the rviz2 config, on the topics of DESIGN.md.
+//! The viewer configurations in config/ parse and show what docs/MANUAL.md says they show:
+//! the Foxglove layout and the rviz2 config, on the topics of docs/ROS2.md.
 
 use serde_json::Value as Json;
 use serde_yaml_ng::Value as Yaml;

@@ -1,5 +1,5 @@
 //! Quality presets: named points of the measured speed/accuracy trade-off
-//! (`fountain bench trade`; the table is in the README). A preset sets the two knobs
+//! (`fountain bench trade`; the table is in docs/BENCHMARKS.md). A preset sets the two knobs
 //! that buy accuracy with time at a fixed resolution: the substeps of a 1/60 s frame
 //! and the constraint iterations per substep. Resolution (the particle spacing) stays
 //! with the scene, since it changes the scene itself.

@@ -1,5 +1,5 @@
 //! The ROS 2 adapter (ros2-client over RustDDS): publishes every frame as the topics in
-//! DESIGN.md and feeds `/fountain/pump`, `/fountain/note`, the Trigger services and the
+//! docs/ROS2.md and feeds `/fountain/pump`, `/fountain/note`, the Trigger services and the
 //! parameters into the node's inbox.
 //!
 //! QoS: every publisher is Reliable, keep-last (depth `ros2.depth`, default 2), Volatile
