@@ -311,11 +311,7 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
         table += &run.row();
         table.push('\n');
     }
-    let path = args.out.join("realtime.md");
-    std::fs::write(&path, &table).with_context(|| format!("cannot write {}", path.display()))?;
-    println!("{table}");
-    eprintln!("wrote {}", path.display());
-    Ok(())
+    publish_table(&args.out.join("realtime.md"), &table)
 }
 
 fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
@@ -338,11 +334,7 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let path = args.out.join("converge.md");
-    std::fs::write(&path, &table).with_context(|| format!("cannot write {}", path.display()))?;
-    println!("{table}");
-    eprintln!("wrote {}", path.display());
-    Ok(())
+    publish_table(&args.out.join("converge.md"), &table)
 }
 
 fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
@@ -495,5 +487,13 @@ fn bench_trade(args: BenchTradeArgs) -> Result<()> {
         md_path.display(),
         png.display()
     );
+    Ok(())
+}
+
+/// Writes a bench's markdown table to `path` and prints it (and where it went).
+fn publish_table(path: &std::path::Path, table: &str) -> Result<()> {
+    std::fs::write(path, table).with_context(|| format!("cannot write {}", path.display()))?;
+    println!("{table}");
+    eprintln!("wrote {}", path.display());
     Ok(())
 }

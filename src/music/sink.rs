@@ -5,7 +5,7 @@
 //! both ([`Fanout`]).
 
 use std::io::Write;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use super::Note;
 
@@ -70,32 +70,11 @@ impl<W: Write> NoteSink for JsonLines<W> {
     }
 }
 
-/// Wall time for pacing, injected so a test can drive [`Paced`] without sleeping.
-pub trait WallClock {
-    /// Time since some fixed origin.
-    fn now(&self) -> Duration;
-    /// Waits for `d`.
-    fn sleep(&self, d: Duration);
-}
-
+/// Wall time for pacing, injected so a test can drive [`Paced`] without sleeping: the
+/// crate's one clock trait.
+pub use crate::sim::Clock as WallClock;
 /// The process's monotonic clock and `std::thread::sleep`.
-#[derive(Clone, Copy, Debug)]
-pub struct SystemClock(Instant);
-
-impl Default for SystemClock {
-    fn default() -> Self {
-        Self(Instant::now())
-    }
-}
-
-impl WallClock for SystemClock {
-    fn now(&self) -> Duration {
-        self.0.elapsed()
-    }
-    fn sleep(&self, d: Duration) {
-        std::thread::sleep(d);
-    }
-}
+pub use crate::sim::MonotonicClock as SystemClock;
 
 /// Real-time playback: holds each note until its `time` (counted from the first note's,
 /// on `clock`), then hands it to `inner`. A note already due (a live source, or a slow

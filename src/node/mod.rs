@@ -22,32 +22,11 @@ use crate::music::{self, Conductor};
 use crate::sim::governor::{Choice, Governor, GovernorParams};
 use crate::sim::{Pump, World};
 
-/// Wall time for the loop: pacing, step timing and idle waits. Tests inject a mock.
-pub trait NodeClock {
-    /// Time since a fixed origin.
-    fn now(&self) -> Duration;
-    /// Waits `d` (a mock advances its time instead).
-    fn sleep(&self, d: Duration);
-}
-
+/// Wall time for the loop (pacing, step timing and idle waits): the crate's one clock
+/// trait. Tests inject a [`MockClock`].
+pub use crate::sim::Clock as NodeClock;
 /// The process's monotonic clock.
-#[derive(Clone, Copy, Debug)]
-pub struct SystemClock(std::time::Instant);
-
-impl Default for SystemClock {
-    fn default() -> Self {
-        Self(std::time::Instant::now())
-    }
-}
-
-impl NodeClock for SystemClock {
-    fn now(&self) -> Duration {
-        self.0.elapsed()
-    }
-    fn sleep(&self, d: Duration) {
-        std::thread::sleep(d);
-    }
-}
+pub use crate::sim::MonotonicClock as SystemClock;
 
 /// A clock that moves only when told to (or when the node sleeps on it).
 #[derive(Clone, Debug, Default)]

@@ -31,10 +31,16 @@ pub use params::{InvalidParam, SceneParams};
 pub use particles::Particles;
 pub use quality::Quality;
 
-/// A source of wall time for stage profiling. The results never depend on it.
-pub trait Clock: Send + Sync {
+/// Wall time, injected: the world's stage profiling (whose results never depend on it),
+/// the node's pacing and the note publisher's (as `node::NodeClock` and
+/// `music::sink::WallClock`, the same trait). Tests inject a mock.
+pub trait Clock {
     /// Time since some fixed origin.
     fn now(&self) -> Duration;
+    /// Waits `d` (a mock advances its time instead).
+    fn sleep(&self, d: Duration) {
+        std::thread::sleep(d);
+    }
 }
 
 /// No profiling: every stage takes zero time.
@@ -196,7 +202,7 @@ pub struct World {
     step: u64,
     substeps_done: u64,
     time: f64,
-    clock: Arc<dyn Clock>,
+    clock: Arc<dyn Clock + Send + Sync>,
     last: StepDiagnostics,
 }
 
@@ -247,7 +253,7 @@ impl World {
     }
 
     /// Profiles the stages with `clock` (default: none, all stage times zero).
-    pub fn with_clock(mut self, clock: Arc<dyn Clock>) -> Self {
+    pub fn with_clock(mut self, clock: Arc<dyn Clock + Send + Sync>) -> Self {
         self.clock = clock;
         self
     }
