@@ -11,7 +11,7 @@ fn main() -> anyhow::Result<()> {
     let mut steps = 240u64;
     for arg in std::env::args().skip(1) {
         if let Some(path) = arg.strip_prefix("scene=") {
-            scene = fountain::config::load_scene(path)?;
+            scene = fountain::config::load_scene(path)?.sim;
             continue;
         }
         let (k, v) = arg

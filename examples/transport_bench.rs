@@ -287,7 +287,7 @@ fn bench_iox2(world: &World, frame: &Frame, o: &Options) -> Result<Figures, BoxE
     let mut frame = frame.clone();
     let figures = ping_pong(&probe, o.warmup, o.frames, || {
         frame.diagnostics.step += 1;
-        sink.publish(&frame, &status, world)?;
+        sink.publish(&frame, &status)?;
         Ok(())
     });
     probe.stop.store(true, Ordering::Release);
@@ -377,12 +377,12 @@ fn bench_ros2(world: &World, frame: &Frame, o: &Options) -> Result<Figures, BoxE
                 Ok(_) => "the ROS 2 reader never matched".into(),
             });
         }
-        sink.publish(frame, &status, world)?;
+        sink.publish(frame, &status)?;
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_millis(500));
     let figures = ping_pong(&probe, o.warmup, o.frames, || {
-        sink.publish(frame, &status, world)?;
+        sink.publish(frame, &status)?;
         Ok(())
     });
     probe.stop.store(true, Ordering::Release);
@@ -420,7 +420,7 @@ fn run() -> Result<(), BoxError> {
     );
     let mut ratios = Vec::new();
     for scene in &o.scenes {
-        let mut world = World::new(fountain::config::load_scene(scene)?)?;
+        let mut world = World::new(fountain::config::load_scene(scene)?.sim)?;
         world.step();
         let mut frame = Frame::default();
         frame.capture(&world);

@@ -152,7 +152,8 @@ pub fn resident_bytes() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-/// A sink that times another one (its `publish` and `poll`), for the bench.
+/// A sink that times another one (its `publish`, `poll` and `finish`): the bench's
+/// share of each sink, `simulate`'s write cost of a recording.
 pub struct TimedSink {
     inner: Box<dyn Sink>,
     spent: Arc<Mutex<Duration>>,
@@ -183,8 +184,8 @@ impl Sink for TimedSink {
     fn name(&self) -> &'static str {
         self.inner.name()
     }
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
-        self.timed(|s| s.publish(frame, status, world))
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
+        self.timed(|s| s.publish(frame, status))
     }
     fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
         self.timed(|s| s.poll(inbox, status))
@@ -193,7 +194,7 @@ impl Sink for TimedSink {
         self.inner.applied(input)
     }
     fn finish(&mut self) -> Result<(), SinkError> {
-        self.inner.finish()
+        self.timed(|s| s.finish())
     }
     fn failure(&self) -> Option<String> {
         self.inner.failure()
@@ -207,17 +208,18 @@ impl Sink for StageSum {
     fn name(&self) -> &'static str {
         "stages"
     }
-    fn publish(&mut self, frame: &Frame, _: &Status, _: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, _: &Status) -> Result<(), SinkError> {
         *self.0.lock().expect("bench stages") += &frame.diagnostics.stages;
         Ok(())
     }
 }
 
-/// Runs `world` in the node's own loop ([`Node`]) as fast as possible for `seconds` of
+/// Runs `world` (with the scene's `music`) in the node's own loop ([`Node`]) as fast as possible for `seconds` of
 /// simulated time, publishing to `sinks`, and measures it. `rss` is the resident memory
 /// before the world was built and once it was.
 pub fn realtime(
     world: World,
+    music: crate::music::MusicParams,
     sinks: Vec<Box<dyn Sink>>,
     seconds: f64,
     rss: [u64; 2],
@@ -234,6 +236,7 @@ pub fn realtime(
             ..Default::default()
         },
         max_steps: Some(steps),
+        music,
         ..Default::default()
     };
     let mut node = Node::new(world, SystemClock::default(), options);

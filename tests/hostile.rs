@@ -854,7 +854,6 @@ impl fountain::node::Sink for Flood {
         &mut self,
         _: &fountain::frame::Frame,
         _: &fountain::node::Status,
-        _: &fountain::sim::World,
     ) -> Result<(), fountain::node::SinkError> {
         Ok(())
     }
@@ -876,7 +875,7 @@ fn issue_17_case_11_rejections_are_logged_at_most_once_a_second_per_reason_and_c
     use fountain::node::{MockClock, Node, NodeOptions};
     log::set_logger(&CAPTURE).unwrap();
     log::set_max_level(log::LevelFilter::Warn);
-    let scene = fountain::config::load_scene(SCENE).unwrap();
+    let scene = fountain::config::load_scene(SCENE).unwrap().sim;
     let clock = MockClock::default();
     let mut options = NodeOptions::default();
     options.pacing.real_time = false;
@@ -917,7 +916,7 @@ fn issue_17_case_11_rejections_are_logged_at_most_once_a_second_per_reason_and_c
         "{lines:#?}"
     );
     // /diagnostics carries the count per reason.
-    let m = fountain::transport::ros2::diagnostics_message(
+    let m = fountain::msgs::build::diagnostics_message(
         node.frame(),
         st,
         0.9,

@@ -22,32 +22,11 @@ use crate::music::{self, Conductor};
 use crate::sim::governor::{Choice, Governor, GovernorParams};
 use crate::sim::{Pump, World};
 
-/// Wall time for the loop: pacing, step timing and idle waits. Tests inject a mock.
-pub trait NodeClock {
-    /// Time since a fixed origin.
-    fn now(&self) -> Duration;
-    /// Waits `d` (a mock advances its time instead).
-    fn sleep(&self, d: Duration);
-}
-
+/// Wall time for the loop (pacing, step timing and idle waits): the crate's one clock
+/// trait. Tests inject a [`MockClock`].
+pub use crate::sim::Clock as NodeClock;
 /// The process's monotonic clock.
-#[derive(Clone, Copy, Debug)]
-pub struct SystemClock(std::time::Instant);
-
-impl Default for SystemClock {
-    fn default() -> Self {
-        Self(std::time::Instant::now())
-    }
-}
-
-impl NodeClock for SystemClock {
-    fn now(&self) -> Duration {
-        self.0.elapsed()
-    }
-    fn sleep(&self, d: Duration) {
-        std::thread::sleep(d);
-    }
-}
+pub use crate::sim::MonotonicClock as SystemClock;
 
 /// A clock that moves only when told to (or when the node sleeps on it).
 #[derive(Clone, Debug, Default)]
@@ -232,9 +211,10 @@ pub struct SinkError {
 pub trait Sink {
     /// Short name, for logs.
     fn name(&self) -> &'static str;
-    /// Called after every step with the frame of that step. Must not block on a slow
-    /// reader.
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError>;
+    /// Called after every step with the frame of that step: all a sink learns of the
+    /// simulation (what it needs of the scene it takes when it is made). Must not block
+    /// on a slow reader.
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError>;
     /// Moves whatever inputs arrived into `inbox` (non-blocking). `status` is the state
     /// before these inputs apply.
     fn poll(&mut self, _inbox: &mut Inbox, _status: &Status) {}
@@ -249,6 +229,29 @@ pub trait Sink {
     /// node then reports it in [`Status::failed_sinks`].
     fn failure(&self) -> Option<String> {
         None
+    }
+}
+
+/// A sink the caller keeps a handle to, to read what it gathered once the node stopped
+/// (the summary of `fountain simulate`, a jet log).
+impl<S: Sink + ?Sized> Sink for std::rc::Rc<std::cell::RefCell<S>> {
+    fn name(&self) -> &'static str {
+        self.borrow().name()
+    }
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
+        self.borrow_mut().publish(frame, status)
+    }
+    fn poll(&mut self, inbox: &mut Inbox, status: &Status) {
+        self.borrow_mut().poll(inbox, status)
+    }
+    fn applied(&mut self, input: &Input) {
+        self.borrow_mut().applied(input)
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.borrow_mut().finish()
+    }
+    fn failure(&self) -> Option<String> {
+        self.borrow().failure()
     }
 }
 
@@ -267,6 +270,9 @@ pub struct NodeOptions {
     pub idle_poll: Duration,
     /// The real-time governor (default: off). Only a paced node uses it.
     pub governor: GovernorConfig,
+    /// The scene's music: the score played into the pump and the mapping live notes go
+    /// through (default: no score, the default mapping).
+    pub music: music::MusicParams,
 }
 
 impl Default for NodeOptions {
@@ -278,6 +284,7 @@ impl Default for NodeOptions {
             points_rate_hz: crate::config::node::DEFAULT_POINTS_RATE_HZ,
             idle_poll: Duration::from_millis(5),
             governor: GovernorConfig::default(),
+            music: music::MusicParams::default(),
         }
     }
 }
@@ -342,7 +349,7 @@ pub fn rejection_kind(r: &Rejection) -> String {
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
     pub fn new(mut world: World, clock: C, options: NodeOptions) -> Self {
-        let conductor = Conductor::for_scene(world.params());
+        let conductor = Conductor::for_scene(&options.music, world.params());
         let scene_iterations = world.params().solver.iterations;
         let g = &options.governor;
         let governor = (g.enabled && options.pacing.real_time).then(|| {
@@ -499,7 +506,7 @@ impl<C: NodeClock> Node<C> {
             Input::Reset => {
                 self.world.reset();
                 self.status.steps_taken = 0;
-                self.conductor = Conductor::for_scene(self.world.params());
+                self.conductor = Conductor::for_scene(&self.options.music, self.world.params());
                 self.music_on = !self.conductor.notes().is_empty();
                 self.status.pump_mode = PumpMode::Music;
                 self.frame.capture(&self.world);
@@ -617,7 +624,7 @@ impl<C: NodeClock> Node<C> {
     /// one that stopped for good goes into the status, for the next frame's sinks).
     fn fan_out(&mut self) {
         for s in &mut self.sinks {
-            if let Err(e) = s.publish(&self.frame, &self.status, &self.world) {
+            if let Err(e) = s.publish(&self.frame, &self.status) {
                 log::warn!("{e}");
             }
             if let Some(message) = s.failure() {
@@ -714,6 +721,11 @@ impl<C: NodeClock> Node<C> {
             // The mapping is validated with the scene, so this is a bug, not bad input.
             log::warn!("music: {e}");
         }
+    }
+
+    /// The scene's music (its score and mapping).
+    pub fn music(&self) -> &music::MusicParams {
+        &self.options.music
     }
 
     /// The conductor (the scene's score and the live notes).

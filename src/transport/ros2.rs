@@ -1,5 +1,5 @@
 //! The ROS 2 adapter (ros2-client over RustDDS): publishes every frame as the topics in
-//! DESIGN.md and feeds `/fountain/pump`, `/fountain/note`, the Trigger services and the
+//! docs/ROS2.md and feeds `/fountain/pump`, `/fountain/note`, the Trigger services and the
 //! parameters into the node's inbox.
 //!
 //! QoS: every publisher is Reliable, keep-last (depth `ros2.depth`, default 2), Volatile
@@ -15,7 +15,9 @@
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
@@ -27,9 +29,10 @@ use ros2_client::{
 use super::ros2_inputs::CountedSubscription;
 use crate::config::node::{DiscoveryRange, NodeConfig};
 use crate::frame::Frame;
+use crate::msgs::build::{density_message, diagnostics_message, markers_message, point_cloud};
 use crate::msgs::{self, *};
 use crate::node::{Inbox, Input, Rejection, Sink, SinkError, Status, inputs};
-use crate::sim::World;
+use crate::sim::{SceneParams, World};
 use serde::Serialize;
 
 /// Why the adapter could not start.
@@ -347,6 +350,10 @@ impl Ros2Outputs {
     }
 }
 
+/// How long a publisher lingers after its last sample so reliable readers get it (the
+/// replay's publishers, the note publisher).
+pub const LINGER: Duration = Duration::from_millis(500);
+
 /// Publishers of the node's outputs under their own ROS 2 node (`fountain replay`):
 /// the same participant settings ([`context`]) and publishers ([`Ros2Outputs`]) as the
 /// node.
@@ -408,6 +415,33 @@ impl Ros2Republisher {
             .map(|(t, _)| t)
             .collect()
     }
+
+    /// Waits until every topic has a subscriber, or until `stop` is set; `waiting` is
+    /// told the topics still missing one, once, if there are any.
+    pub fn wait_for_subscribers(&self, stop: &AtomicBool, mut waiting: impl FnMut(&[String])) {
+        let mut said = false;
+        loop {
+            let missing = self.unmatched();
+            if missing.is_empty() || stop.load(Ordering::Relaxed) {
+                return;
+            }
+            if !said {
+                waiting(&missing);
+                said = true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Keeps the participant up for [`LINGER`] (or until `stop` is set) after the last
+    /// sample: ros2-client cannot wait for acknowledgements, and reliable readers need
+    /// the participant alive to repair what they missed.
+    pub fn linger(&self, stop: &AtomicBool) {
+        let until = Instant::now() + LINGER;
+        while Instant::now() < until && !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
 }
 
 /// The ROS 2 adapter; a [`Sink`] of the node.
@@ -419,6 +453,8 @@ pub struct Ros2Sink {
     services: Vec<(ServiceKind, Server<TriggerRequest, TriggerResponse>)>,
     params: mpsc::Receiver<Result<Input, Rejection>>,
     frame_id: String,
+    /// The scene, for the markers (the basin and the faucet).
+    scene: SceneParams,
     decimation: usize,
     diagnostics_period: f64,
     markers_period: f64,
@@ -571,6 +607,7 @@ impl Ros2Sink {
             services,
             params,
             frame_id: r.frame_id.clone(),
+            scene: world.params().clone(),
             decimation: config.points.decimation as usize,
             diagnostics_period: 1.0 / r.diagnostics_rate_hz,
             markers_period: 1.0 / r.markers_rate_hz,
@@ -646,19 +683,12 @@ fn parameter_input(name: &str, value: &ParameterValue, jitter: f32) -> Result<In
     }
 }
 
-// The message builders live beside the messages; the DDS adapter, MCAP, render and
-// replay share them.
-pub use crate::msgs::build::{
-    ERROR_MEAN_ERROR, WARN_MEAN_ERROR, density_message, diagnostics_message, markers_message,
-    particles_from_cloud, point_cloud,
-};
-
 impl Sink for Ros2Sink {
     fn name(&self) -> &'static str {
         "ros2"
     }
 
-    fn publish(&mut self, frame: &Frame, status: &Status, world: &World) -> Result<(), SinkError> {
+    fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         let t = frame.diagnostics.time;
         let header = Header {
             stamp: Time::from_nanos(frame.sim_time_ns()),
@@ -690,7 +720,7 @@ impl Sink for Ros2Sink {
         }
         if self.due(MARKERS, t, self.markers_period) {
             self.outputs
-                .send(Output::Markers(markers_message(world, header)))?;
+                .send(Output::Markers(markers_message(&self.scene, header)))?;
         }
         Ok(())
     }
