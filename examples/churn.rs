@@ -17,7 +17,9 @@ fn main() -> anyhow::Result<()> {
         let (k, v) = arg
             .split_once('=')
             .ok_or_else(|| anyhow::anyhow!("`{arg}`: want key=value"))?;
-        let f: f32 = v.parse().map_err(|_| anyhow::anyhow!("`{arg}`: not a number"))?;
+        let f: f32 = v
+            .parse()
+            .map_err(|_| anyhow::anyhow!("`{arg}`: not a number"))?;
         match k {
             "iterations" => scene.solver.iterations = f as u32,
             "substeps" => scene.time.substeps = f as u32,
@@ -42,7 +44,8 @@ fn main() -> anyhow::Result<()> {
             let mid = speeds.len() / 2;
             let median = *speeds.select_nth_unstable_by(mid, f32::total_cmp).1;
             let e = fountain::physics::energy(&w);
-            let still = |v: f32| speeds.iter().filter(|&&x| x < v).count() as f32 / speeds.len() as f32;
+            let still =
+                |v: f32| speeds.iter().filter(|&&x| x < v).count() as f32 / speeds.len() as f32;
             let (s1, s5) = (100.0 * still(0.01), 100.0 * still(0.05));
             println!("  below 0.01 m/s {s1:.0} %, below 0.05 m/s {s5:.0} %");
             println!(
@@ -56,7 +59,13 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let nn = |p| fountain::physics::nearest_neighbour_percentile(&w, p) / w.params().fluid.spacing;
-    println!("nearest neighbour / spacing: p5 {:.3} p50 {:.3} p95 {:.3}; signed err {:.3} %", nn(0.05), nn(0.5), nn(0.95), w.diagnostics().signed_error);
+    println!(
+        "nearest neighbour / spacing: p5 {:.3} p50 {:.3} p95 {:.3}; signed err {:.3} %",
+        nn(0.05),
+        nn(0.5),
+        nn(0.95),
+        w.diagnostics().signed_error
+    );
     Ok(())
 }
 

@@ -470,7 +470,13 @@ mod tests {
         let walls = Walls::new(&basin, h, s);
         let p =
             |i: [i32; 3]| Vec3A::new(i[0] as f32 + 0.5, i[1] as f32 + 0.5, i[2] as f32 + 0.5) * s;
-        let w = |r2: f32| if r2 < 1.0 { (1.0 - r2.sqrt()).powi(3) } else { 0.0 };
+        let w = |r2: f32| {
+            if r2 < 1.0 {
+                (1.0 - r2.sqrt()).powi(3)
+            } else {
+                0.0
+            }
+        };
         // The interior's lattice sum is ρ0 (the solver's mass correction).
         let reach = (1.0 / s).ceil() as i32;
         let mut interior = 0.0;

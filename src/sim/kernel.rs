@@ -112,7 +112,10 @@ mod tests {
             let e = 1e-3;
             let slope = (k.spiky((x + e) * (x + e)) - k.spiky((x - e) * (x - e))) / (2.0 * e);
             let grad = k.spiky_grad(Vec3A::new(x, 0.0, 0.0)).x;
-            assert!((slope - grad).abs() < 1e-3 * grad.abs().max(1.0), "r {x}: {slope} vs {grad}");
+            assert!(
+                (slope - grad).abs() < 1e-3 * grad.abs().max(1.0),
+                "r {x}: {slope} vs {grad}"
+            );
         }
     }
 }

@@ -317,7 +317,9 @@ impl World {
     /// whether the λ pass keeps the pair terms for it.
     fn correction_lanes(&self) -> Option<simd::Avx512> {
         match self.derived.path {
-            simd::Path::Avx512(cpu) if !self.params.tensile.enabled || self.params.tensile.n == 4 => {
+            simd::Path::Avx512(cpu)
+                if !self.params.tensile.enabled || self.params.tensile.n == 4 =>
+            {
                 Some(cpu)
             }
             _ => None,
@@ -589,7 +591,9 @@ impl World {
             |i, nbrs, v, rho| {
                 let (dv, w) = match d.path {
                     #[cfg(target_arch = "x86_64")]
-                    Path::Avx512(cpu) => viscosity::xsph_sum_avx512(cpu, pred, vel, i, nbrs, k.h, k.h2),
+                    Path::Avx512(cpu) => {
+                        viscosity::xsph_sum_avx512(cpu, pred, vel, i, nbrs, k.h, k.h2)
+                    }
                     _ => viscosity::xsph_sum(pred, vel, i, nbrs, k.h, k.h2),
                 };
                 *v = vel[i] + c * dv;
