@@ -41,11 +41,6 @@ impl Path {
         }
         Path::Portable
     }
-
-    /// Whether this is the AVX-512 path.
-    pub fn is_avx512(self) -> bool {
-        matches!(self, Path::Avx512(_))
-    }
 }
 
 impl std::fmt::Debug for Path {
