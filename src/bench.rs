@@ -73,6 +73,8 @@ pub struct RealtimeRun {
     /// Resident memory of the process before the scene was built, once the world was
     /// built (before its first step) and after the run, bytes.
     pub rss: [u64; 3],
+    /// Bytes the solver's own buffers held after the run ([`World::buffer_bytes`]).
+    pub buffers: usize,
 }
 
 impl RealtimeRun {
@@ -87,7 +89,7 @@ impl RealtimeRun {
     }
 
     /// The Markdown header of [`RealtimeRun::row`].
-    pub const HEADER: &'static str = "| scene | particles | steps | real-time factor | frames/s | share of the loop: solver stages (solve / neighbours / vorticity+XSPH / other) | share of the loop: sinks (ms per frame) | memory per particle: the world built / after the run (the sinks', the solver's buffers) |\n|---|---|---|---|---|---|---|---|";
+    pub const HEADER: &'static str = "| scene | particles | steps | real-time factor | frames/s | share of the loop: solver stages (solve / neighbours / vorticity+XSPH / other) | share of the loop: sinks (ms per frame) | memory per particle: the world built / after the run (the sinks', the solver's buffers), of which the solver's buffers |\n|---|---|---|---|---|---|---|---|";
 
     /// One Markdown row.
     pub fn row(&self) -> String {
@@ -122,7 +124,7 @@ impl RealtimeRun {
             None => sinks,
         };
         format!(
-            "| {} | {} | {} | {:.2} | {:.1} | {:.0} % ({:.0} / {:.0} / {:.0} / {:.0}) | {} | {:.0} B / {:.0} B |",
+            "| {} | {} | {} | {:.2} | {:.1} | {:.0} % ({:.0} / {:.0} / {:.0} / {:.0}) | {} | {:.0} B / {:.0} B, {:.0} B |",
             self.scene,
             self.particles,
             self.steps,
@@ -136,6 +138,7 @@ impl RealtimeRun {
             sinks,
             per(self.rss[1]),
             per(self.rss[2]),
+            self.buffers as f64 / self.particles.max(1) as f64,
         )
     }
 }
@@ -263,6 +266,7 @@ pub fn realtime(
         .map(|(name, spent)| (name, *spent.lock().expect("bench timer")))
         .collect();
     run.rss = [rss[0], rss[1], resident_bytes()];
+    run.buffers = node.world().buffer_bytes();
     Ok(run)
 }
 

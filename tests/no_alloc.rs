@@ -1,4 +1,5 @@
-//! The steady-state step allocates nothing: the solver keeps its scratch across steps.
+//! The steady-state step allocates nothing: the solver keeps its scratch across steps;
+//! and what it keeps is small.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -49,4 +50,38 @@ fn steady_state_steps_do_not_allocate() {
         let during = ALLOCATIONS.load(Ordering::Relaxed) - before;
         assert_eq!(during, 0, "{during} allocations in 10 steady-state steps");
     });
+}
+
+/// The solver keeps at most 512 B a particle (issue 15's budget: half of the 1 KB it
+/// took when each constraint iteration stored 20 B of terms per neighbour pair), measured
+/// where neighbours are most numerous: a deep block of water, settled, every particle
+/// with a full kernel's neighbours but those at the walls.
+#[test]
+fn the_solver_keeps_at_most_512_bytes_a_particle() {
+    let mut scene = fountain::config::load_scene("config/small.toml")
+        .unwrap()
+        .sim;
+    scene.fluid.blocks.truncate(1);
+    scene.fluid.blocks[0].max[2] = 1.6; // 20 × 20 × 16 = 6,400 particles
+    let mut world = fountain::sim::World::new(scene).unwrap();
+    for _ in 0..20 {
+        world.step();
+    }
+    let n = world.len();
+    let neighbours = world.diagnostics().neighbour_pairs as f64 / n as f64;
+    let per = world.buffer_bytes() as f64 / n as f64;
+    // The state alone (position, velocity, predicted position: 16 B each) is 48 B, and
+    // each neighbour is a 4-byte index: a count below that would miss buffers.
+    assert!(
+        neighbours > 20.0,
+        "{neighbours} neighbours a particle: not a deep block"
+    );
+    assert!(
+        per >= 48.0 + 4.0 * neighbours,
+        "{per:.0} B a particle counts too little"
+    );
+    assert!(
+        per <= 512.0,
+        "{per:.0} B a particle, {neighbours:.1} neighbours each"
+    );
 }

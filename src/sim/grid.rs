@@ -37,20 +37,14 @@ impl NeighbourBlock {
         &self.list[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
-    /// Where the block's `k`-th particle's neighbours start in the block's list.
-    #[inline(always)]
-    pub fn offset(&self, k: usize) -> usize {
-        self.start[k] as usize
-    }
-
     /// Total neighbour entries in this block.
     pub fn pairs(&self) -> usize {
         self.list.len()
     }
 
-    /// Neighbour entries this block's list has room for without allocating.
-    pub fn capacity(&self) -> usize {
-        self.list.capacity()
+    /// Bytes the block's buffers hold.
+    fn buffer_bytes(&self) -> usize {
+        4 * (self.start.capacity() + self.list.capacity()) + self.stage.buffer_bytes()
     }
 }
 
@@ -262,6 +256,22 @@ impl Grid {
         let cap = (2.0 * self.map.inv_cell.recip()).powi(3);
         let sum: f64 = self.cubes.iter().map(|&n| (n as f64 * v).min(cap)).sum();
         sum as f32
+    }
+
+    /// Bytes the grid's buffers hold: cells, sort, neighbour lists.
+    pub fn buffer_bytes(&self) -> usize {
+        let u = |v: &Vec<u32>| 4 * v.capacity();
+        u(&self.keys)
+            + u(&self.sorted_keys)
+            + u(&self.cell_start)
+            + u(&self.perm)
+            + u(&self.cubes)
+            + self
+                .blocks
+                .iter()
+                .map(NeighbourBlock::buffer_bytes)
+                .sum::<usize>()
+            + self.blocks.capacity() * std::mem::size_of::<NeighbourBlock>()
     }
 
     /// The neighbour blocks built by the last [`Grid::build_neighbours`].

@@ -195,9 +195,6 @@ struct Scratch {
     omega_len: Vec<f32>,
     /// The XSPH velocity change, when the vorticity pass takes it.
     xsph: Vec<Vec3A>,
-    /// Pair terms shared by the two passes of a constraint iteration, one per neighbour
-    /// block (the AVX-512 path only).
-    pairs: Vec<simd::PairTerms>,
 }
 
 /// The simulated scene: particles in a basin, and the solver that steps them.
@@ -305,6 +302,36 @@ impl World {
     /// Whether the scene has no particles.
     pub fn is_empty(&self) -> bool {
         self.particles.len() == 0
+    }
+
+    /// Bytes the world's particle, scratch and grid buffers hold (their capacities): what
+    /// the solver keeps per particle, without the allocator's or the process's overhead.
+    pub fn buffer_bytes(&self) -> usize {
+        let p = &self.particles;
+        let s = &self.scratch;
+        let v3 = |v: &Vec<Vec3A>| v.capacity() * std::mem::size_of::<Vec3A>();
+        let f = |v: &Vec<f32>| v.capacity() * 4;
+        let u = |v: &Vec<u32>| v.capacity() * 4;
+        [
+            &p.pos,
+            &p.vel,
+            &s.pred,
+            &s.pred_next,
+            &s.vel_next,
+            &s.wall_grad,
+            &s.omega,
+            &s.xsph,
+        ]
+        .into_iter()
+        .map(v3)
+        .sum::<usize>()
+            + [&s.lambda, &s.density, &s.omega_len]
+                .into_iter()
+                .map(f)
+                .sum::<usize>()
+            + u(&p.id)
+            + u(&s.id_next)
+            + self.grid.buffer_bytes()
     }
 
     /// Steps taken so far.

@@ -113,54 +113,6 @@ pub struct Correction {
     pub t_rest: f32,
 }
 
-/// The pair terms of one neighbour block that a constraint iteration's λ pass computes
-/// and its correction pass reuses, laid out like the block's neighbour list.
-///
-/// Both passes read the same predicted positions, so `x_i − x_j`, the spiky factor
-/// `(h − r)²/r` and the `s_corr` ratio are the same in both: kept, the correction
-/// gathers only `λ_j` and takes no square root or division. The values are exactly
-/// those the correction would compute, so its result does not change by a bit.
-#[derive(Clone, Debug, Default)]
-pub struct PairTerms {
-    /// `(h − r)²/r` where `0 < r < h`, else 0.
-    f: Vec<f32>,
-    /// `x_i − x_j`, per axis.
-    d: [Vec<f32>; 3],
-    /// `max((W(r)/W(Δq))⁴ − t_rest, 0)`, floored as in [`correction_sum`] (kept only with
-    /// `s_corr` on).
-    t: Vec<f32>,
-}
-
-impl PairTerms {
-    /// Room for `pairs` pairs (`t` too when `tensile`), with capacity for `room ≥ pairs`
-    /// (the block's neighbour list's: the terms then grow only when the list does, so a
-    /// steady state allocates nothing); keeps the capacity.
-    pub fn resize(&mut self, pairs: usize, tensile: bool, room: usize) {
-        let room = room.max(pairs);
-        let fit = |v: &mut Vec<f32>, len: usize| {
-            if v.capacity() < room {
-                v.reserve_exact(room - v.len());
-            }
-            v.resize(len, 0.0);
-        };
-        fit(&mut self.f, pairs);
-        for d in &mut self.d {
-            fit(d, pairs);
-        }
-        fit(&mut self.t, if tensile { pairs } else { 0 });
-    }
-
-    /// Panics unless the terms hold `pairs` pairs (`t` too when `tensile`): what the
-    /// lane loops read and write without checking each access.
-    #[inline]
-    fn check_room(&self, pairs: usize, tensile: bool) {
-        let ok = self.f.len() >= pairs
-            && self.d.iter().all(|d| d.len() >= pairs)
-            && (!tensile || self.t.len() >= pairs);
-        assert!(ok, "pair terms hold fewer than {pairs} pairs");
-    }
-}
-
 /// Portable `Σ_j (λ_i + λ_j + s_corr) (h − r)²/r · (x_i − x_j)`, with `s_corr =
 /// −k max((W(r)/W(Δq))ⁿ − t_rest, 0)` when `TENSILE`.
 #[inline(always)]
@@ -197,41 +149,43 @@ pub fn correction_sum<const TENSILE: bool>(
     Vec3A::new(px, py, pz)
 }
 
-/// [`avx512::lambda_sums`], made safe: `cpu` proves the CPU has AVX-512F, and the room
-/// in `terms` is checked here (neighbour indices are checked in the lanes).
+/// [`avx512::lambda_sums`], made safe: `cpu` proves the CPU has AVX-512F (neighbour
+/// indices are checked in the lanes).
 #[cfg(target_arch = "x86_64")]
 #[inline]
-pub fn lambda_sums_avx512<const TENSILE: bool>(
+pub fn lambda_sums_avx512(
     cpu: Avx512,
     pos: &[Vec3A],
     i: usize,
     nbrs: &[u32],
-    c: &Correction,
-    terms: &mut PairTerms,
-    at: usize,
+    h: f32,
+    h2: f32,
 ) -> LambdaSums {
     let _ = cpu;
-    terms.check_room(at + nbrs.len(), TENSILE);
-    // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F; room checked above.
-    unsafe { avx512::lambda_sums::<TENSILE>(pos, i, nbrs, c, terms, at) }
+    // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F.
+    unsafe { avx512::lambda_sums(pos, i, nbrs, h, h2) }
 }
 
-/// [`avx512::correction_sum`], made safe as [`lambda_sums_avx512`] is.
+/// [`avx512::correction_sum`], made safe as [`lambda_sums_avx512`] is; `lambda` must be
+/// as long as `pos` (checked here).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 pub fn correction_sum_avx512<const TENSILE: bool>(
     cpu: Avx512,
+    pos: &[Vec3A],
     lambda: &[f32],
     i: usize,
     nbrs: &[u32],
     c: &Correction,
-    terms: &PairTerms,
-    at: usize,
 ) -> Vec3A {
     let _ = cpu;
-    terms.check_room(at + nbrs.len(), TENSILE);
-    // SAFETY: as in `lambda_sums_avx512`.
-    unsafe { avx512::correction_sum::<TENSILE>(lambda, i, nbrs, c, terms, at) }
+    assert!(
+        lambda.len() >= pos.len(),
+        "fewer multipliers than particles"
+    );
+    // SAFETY: as in `lambda_sums_avx512`; `λ_j` is gathered only at indices the lanes
+    // checked against `pos.len() ≤ lambda.len()`.
+    unsafe { avx512::correction_sum::<TENSILE>(pos, lambda, i, nbrs, c) }
 }
 
 /// `W(r)/W(Δq)`, floored so that its 4th power stays out of the subnormal range near
@@ -521,6 +475,11 @@ pub(crate) struct Stage {
 }
 
 impl Stage {
+    /// Bytes the stage's buffers hold.
+    pub(crate) fn buffer_bytes(&self) -> usize {
+        4 * (self.x.capacity() + self.y.capacity() + self.z.capacity() + self.idx.capacity())
+    }
+
     /// Pads with far-away candidates to a whole number of 16-lane groups: their
     /// distance is infinite, so no scan ever keeps one.
     const LANES: usize = 16;
@@ -586,7 +545,7 @@ pub(crate) mod avx512 {
     //! The AVX-512F lane loops and the pieces they share. Callers must have checked
     //! [`super::Path::Avx512`].
 
-    use super::{Correction, CurlSums, LambdaSums, PairTerms};
+    use super::{Correction, CurlSums, LambdaSums};
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
@@ -742,29 +701,22 @@ pub(crate) mod avx512 {
         }
     }
 
-    /// [`super::lambda_sums`], 16 lanes at a time, keeping each pair's terms in
-    /// `terms` from index `at` on (the offset of `nbrs` in its block's list) for
-    /// [`correction_sum`]; the `s_corr` ratio too when `TENSILE`.
+    /// [`super::lambda_sums`], 16 lanes at a time.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F, and `terms` must have room for `at + nbrs.len()`
-    /// pairs (`t` too when `TENSILE`). [`super::lambda_sums_avx512`] checks both.
+    /// The CPU must support AVX-512F ([`super::lambda_sums_avx512`] has the proof).
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn lambda_sums<const TENSILE: bool>(
+    pub unsafe fn lambda_sums(
         pos: &[Vec3A],
         i: usize,
         nbrs: &[u32],
-        c: &Correction,
-        terms: &mut PairTerms,
-        at: usize,
+        h: f32,
+        h2: f32,
     ) -> LambdaSums {
-        debug_assert!(at + nbrs.len() <= terms.f.len());
-        let l = Lanes::new(pos[i], c.h, c.h2);
+        let l = Lanes::new(pos[i], h, h2);
         let zero = _mm512_setzero_ps();
-        let (vinv, floor) = (_mm512_set1_ps(c.inv_q_dq), _mm512_set1_ps(1e-9));
-        let t_rest = _mm512_set1_ps(c.t_rest);
         let (mut w, mut gx, mut gy, mut gz, mut g2) = (zero, zero, zero, zero, zero);
-        for (n, chunk) in nbrs.chunks(16).enumerate() {
+        for chunk in nbrs.chunks(16) {
             let (live, _, d) = l.load(pos, chunk);
             let (f, hr2, wd) = l.spiky_density(live, &d);
             w = _mm512_add_ps(w, wd);
@@ -772,24 +724,6 @@ pub(crate) mod avx512 {
             gy = _mm512_fmadd_ps(f, d.y, gy);
             gz = _mm512_fmadd_ps(f, d.z, gz);
             g2 = _mm512_fmadd_ps(hr2, hr2, g2);
-            let k = at + 16 * n;
-            // SAFETY: `live` covers the chunk's pairs, `k..k + chunk.len()` of `terms`.
-            unsafe {
-                _mm512_mask_storeu_ps(terms.f.as_mut_ptr().add(k), live, f);
-                _mm512_mask_storeu_ps(terms.d[0].as_mut_ptr().add(k), live, d.x);
-                _mm512_mask_storeu_ps(terms.d[1].as_mut_ptr().add(k), live, d.y);
-                _mm512_mask_storeu_ps(terms.d[2].as_mut_ptr().add(k), live, d.z);
-                if TENSILE {
-                    let q = _mm512_sub_ps(l.h2, d.r2);
-                    let x = _mm512_max_ps(
-                        _mm512_mul_ps(_mm512_mul_ps(_mm512_mul_ps(q, q), q), vinv),
-                        floor,
-                    );
-                    let x2 = _mm512_mul_ps(x, x);
-                    let t = _mm512_max_ps(_mm512_sub_ps(_mm512_mul_ps(x2, x2), t_rest), zero);
-                    _mm512_mask_storeu_ps(terms.t.as_mut_ptr().add(k), live, t);
-                }
-            }
         }
         LambdaSums {
             w: _mm512_reduce_add_ps(w),
@@ -798,48 +732,46 @@ pub(crate) mod avx512 {
         }
     }
 
-    /// [`super::correction_sum`] (`s_corr` exponent 4 only), 16 lanes at a time, from
-    /// the pair terms [`lambda_sums`] kept at these positions.
+    /// [`super::correction_sum`] (`s_corr` exponent 4 only), 16 lanes at a time.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F, and `terms` must hold `at + nbrs.len()` pairs (`t`
-    /// too when `TENSILE`). [`super::correction_sum_avx512`] checks both. The result is
-    /// the correction only if [`lambda_sums`] filled those terms for the same particle
-    /// and positions (with the same `TENSILE`).
+    /// The CPU must support AVX-512F, and `lambda` must be at least as long as `pos`
+    /// ([`super::correction_sum_avx512`] checks both).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn correction_sum<const TENSILE: bool>(
+        pos: &[Vec3A],
         lambda: &[f32],
         i: usize,
         nbrs: &[u32],
         c: &Correction,
-        terms: &PairTerms,
-        at: usize,
     ) -> Vec3A {
-        debug_assert!(at + nbrs.len() <= terms.f.len());
+        let l = Lanes::new(pos[i], c.h, c.h2);
         let zero = _mm512_setzero_ps();
         let vk = _mm512_set1_ps(c.k);
+        let (vinv, floor) = (_mm512_set1_ps(c.inv_q_dq), _mm512_set1_ps(1e-9));
+        let t_rest = _mm512_set1_ps(c.t_rest);
         let li = _mm512_set1_ps(lambda[i]);
         let (mut px, mut py, mut pz) = (zero, zero, zero);
-        for (n, chunk) in nbrs.chunks(16).enumerate() {
-            let (live, idx) = load_indices(chunk, lambda.len());
-            let k = at + 16 * n;
-            // SAFETY: the function's contract for `terms`; the gather reads only indices
-            // checked against `lambda.len()`.
-            unsafe {
-                let lj = gather_f32(lambda.as_ptr(), idx, live);
-                let mut coeff = _mm512_add_ps(li, lj);
-                if TENSILE {
-                    let t = _mm512_maskz_loadu_ps(live, terms.t.as_ptr().add(k));
-                    coeff = _mm512_fnmadd_ps(vk, t, coeff);
-                }
-                let f = _mm512_mul_ps(coeff, _mm512_maskz_loadu_ps(live, terms.f.as_ptr().add(k)));
-                let dx = _mm512_maskz_loadu_ps(live, terms.d[0].as_ptr().add(k));
-                let dy = _mm512_maskz_loadu_ps(live, terms.d[1].as_ptr().add(k));
-                let dz = _mm512_maskz_loadu_ps(live, terms.d[2].as_ptr().add(k));
-                px = _mm512_fmadd_ps(f, dx, px);
-                py = _mm512_fmadd_ps(f, dy, py);
-                pz = _mm512_fmadd_ps(f, dz, pz);
+        for chunk in nbrs.chunks(16) {
+            let (live, idx, d) = l.load(pos, chunk);
+            let (f, _) = l.spiky(live, &d);
+            // SAFETY: the live lanes' indices are below `pos.len() ≤ lambda.len()`.
+            let lj = unsafe { gather_f32(lambda.as_ptr(), idx, live) };
+            let mut coeff = _mm512_add_ps(li, lj);
+            if TENSILE {
+                let q = _mm512_sub_ps(l.h2, d.r2);
+                let x = _mm512_max_ps(
+                    _mm512_mul_ps(_mm512_mul_ps(_mm512_mul_ps(q, q), q), vinv),
+                    floor,
+                );
+                let x2 = _mm512_mul_ps(x, x);
+                let t = _mm512_max_ps(_mm512_sub_ps(_mm512_mul_ps(x2, x2), t_rest), zero);
+                coeff = _mm512_fnmadd_ps(vk, t, coeff);
             }
+            let f = _mm512_mul_ps(coeff, f);
+            px = _mm512_fmadd_ps(f, d.x, px);
+            py = _mm512_fmadd_ps(f, d.y, py);
+            pz = _mm512_fmadd_ps(f, d.z, pz);
         }
         reduce3(px, py, pz)
     }

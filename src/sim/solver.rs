@@ -296,7 +296,7 @@ impl World {
         let mut done = 0;
         while done < cap {
             let tensile = done == 0 && self.params.tensile.enabled;
-            self.compute_lambda(tensile);
+            self.compute_lambda();
             done += 1;
             if let Some(target) = target
                 && mean_error(&self.scratch.density, self.params.fluid.rest_density) <= target
@@ -314,8 +314,7 @@ impl World {
         done
     }
 
-    /// Whether the AVX-512 correction runs (it has `s_corr` with exponent 4 only), and so
-    /// whether the λ pass keeps the pair terms for it.
+    /// Whether the AVX-512 correction runs (it has `s_corr` with exponent 4 only).
     fn correction_lanes(&self) -> Option<simd::Avx512> {
         match self.derived.path {
             simd::Path::Avx512(cpu)
@@ -360,9 +359,8 @@ impl World {
     /// included: they add `ρ0 ψ B(x_i)` to the density and `ψ ∇B(x_i)` to `∇_i C_i`
     /// (see [`Walls`](super::Walls)). The constraint pushes apart only, `C = max(ρ/ρ0 −
     /// 1, 0)`, so a free surface is at its fixed point; `ε` is `solver.relaxation` times
-    /// the rest lattice's `Σ|∇C|²`, so it means the same at every spacing. With
-    /// `tensile`, the AVX-512 pass keeps the `s_corr` ratios for the correction.
-    fn compute_lambda(&mut self, tensile: bool) {
+    /// the rest lattice's `Σ|∇C|²`, so it means the same at every spacing.
+    fn compute_lambda(&mut self) {
         let d = self.derived;
         let k = d.kernels;
         let rho0 = self.params.fluid.rest_density;
@@ -389,24 +387,30 @@ impl World {
             *lambda = -c / (grad2 + eps);
             *density = rho;
         };
-        #[cfg(target_arch = "x86_64")]
-        if let Path::Avx512(cpu) = d.path {
-            if self.correction_lanes().is_some() && tensile {
-                self.lambda_lanes::<true>(cpu, finish);
-            } else {
-                self.lambda_lanes::<false>(cpu, finish);
-            }
-            return;
-        }
         let s = &mut self.scratch;
         let pred = &s.pred;
-        s.lambda
+        let outputs = s
+            .lambda
             .par_chunks_mut(BLOCK)
             .zip(s.density.par_chunks_mut(BLOCK))
             .zip(s.wall_grad.par_chunks_mut(BLOCK))
             .zip(self.grid.blocks().par_iter())
-            .enumerate()
-            .for_each(|(b, (((lambda, density), wall_grad), block))| {
+            .enumerate();
+        // The path is matched once; each arm's per-particle loop calls its sum directly.
+        match d.path {
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512(cpu) => {
+                outputs.for_each(|(b, (((lambda, density), wall_grad), block))| {
+                    for (n, ((lambda, density), wall_grad)) in
+                        lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
+                    {
+                        let i = b * BLOCK + n;
+                        let sums = simd::lambda_sums_avx512(cpu, pred, i, block.of(n), k.h, k.h2);
+                        finish(pred[i], sums, lambda, density, wall_grad);
+                    }
+                })
+            }
+            _ => outputs.for_each(|(b, (((lambda, density), wall_grad), block))| {
                 for (n, ((lambda, density), wall_grad)) in
                     lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
                 {
@@ -414,46 +418,8 @@ impl World {
                     let sums = simd::lambda_sums(pred, i, block.of(n), k.h, k.h2);
                     finish(pred[i], sums, lambda, density, wall_grad);
                 }
-            });
-    }
-
-    /// The AVX-512 λ pass, keeping each block's pair terms for the correction (the
-    /// `s_corr` ratio too when `TENSILE`).
-    #[cfg(target_arch = "x86_64")]
-    fn lambda_lanes<const TENSILE: bool>(
-        &mut self,
-        cpu: simd::Avx512,
-        finish: impl Fn(Vec3A, simd::LambdaSums, &mut f32, &mut f32, &mut Vec3A) + Sync,
-    ) {
-        let corr = self.correction();
-        let blocks = self.grid.blocks();
-        let s = &mut self.scratch;
-        s.pairs.resize_with(blocks.len(), Default::default);
-        let pred = &s.pred;
-        s.lambda
-            .par_chunks_mut(BLOCK)
-            .zip(s.density.par_chunks_mut(BLOCK))
-            .zip(s.wall_grad.par_chunks_mut(BLOCK))
-            .zip(blocks.par_iter().zip(s.pairs.par_iter_mut()))
-            .enumerate()
-            .for_each(|(b, (((lambda, density), wall_grad), (block, terms)))| {
-                terms.resize(block.pairs(), TENSILE, block.capacity());
-                for (k, ((lambda, density), wall_grad)) in
-                    lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
-                {
-                    let i = b * BLOCK + k;
-                    let sums = simd::lambda_sums_avx512::<TENSILE>(
-                        cpu,
-                        pred,
-                        i,
-                        block.of(k),
-                        &corr,
-                        terms,
-                        block.offset(k),
-                    );
-                    finish(pred[i], sums, lambda, density, wall_grad);
-                }
-            });
+            }),
+        }
     }
 
     /// `Δp_i = (m/ρ0) Σ_j (λ_i + λ_j + s_corr) ∇W_spiky + λ_i ψ ∇B(x_i)` (the walls push
@@ -467,27 +433,16 @@ impl World {
         let scale = step * d.volume * d.kernels.spiky_grad_coefficient();
         let blocks = self.grid.blocks();
         let s = &mut self.scratch;
-        let (pred, lambda, pairs, wall_grad) = (&s.pred, &s.lambda, &s.pairs, &s.wall_grad);
+        let (pred, lambda, wall_grad) = (&s.pred, &s.lambda, &s.wall_grad);
         let moved = |i: usize, dp: Vec3A| {
             d.basin
                 .clamp(pred[i] + scale * dp + step * lambda[i] * wall_grad[i])
         };
         // The path is matched once; each arm's per-particle loop calls its sum directly.
         match lanes {
-            // The λ pass of this iteration kept each block's terms (`correction_lanes`),
-            // with the same `TENSILE`.
             #[cfg(target_arch = "x86_64")]
             Some(cpu) => per_particle(blocks, &mut s.pred_next, |i, nbrs, out| {
-                let (b, k) = (i / BLOCK, i % BLOCK);
-                let dp = simd::correction_sum_avx512::<TENSILE>(
-                    cpu,
-                    lambda,
-                    i,
-                    nbrs,
-                    &corr,
-                    &pairs[b],
-                    blocks[b].offset(k),
-                );
+                let dp = simd::correction_sum_avx512::<TENSILE>(cpu, pred, lambda, i, nbrs, &corr);
                 *out = moved(i, dp);
             }),
             _ => per_particle(blocks, &mut s.pred_next, |i, nbrs, out| {
