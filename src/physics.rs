@@ -148,6 +148,63 @@ pub fn jet_scene(speed: f32) -> SceneParams {
     s
 }
 
+/// What a run of any scene shows a user, for comparing two settings of one scene
+/// (`bench realtime`: the savings against the full solve).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Observables {
+    /// The mean jet height ([`jet_height`]) over the run's second half, m; `None`
+    /// without a faucet.
+    pub jet: Option<f64>,
+    /// The mean filled volume over the second half, m³.
+    pub volume: f64,
+    /// The mean compression error over the second half, %.
+    pub mean_error: f64,
+    /// Without a faucet: the mean surge front along x from the basin's `min` wall
+    /// ([`surge_front`](crate::validation::surge_front), within two spacings of the
+    /// floor) over the frames before it reaches the far wall, m. `None` with a faucet.
+    pub front: Option<f64>,
+}
+
+/// Runs `scene` for `frames` frames and measures its [`Observables`].
+pub fn observe(scene: SceneParams, frames: u64) -> Result<Observables, InvalidParam> {
+    let faucet = scene.fountain.enabled;
+    let (spacing, min, max) = (scene.fluid.spacing, scene.basin.min, scene.basin.max);
+    let mut world = World::new(scene)?;
+    let (mut jet, mut volume, mut error, mut n) = (0.0, 0.0, 0.0, 0u64);
+    let (mut front, mut fronts, mut arrived) = (0.0, 0u64, false);
+    for f in 0..frames {
+        let d = world.step();
+        let (v, e) = (d.volume as f64, d.mean_error as f64);
+        if 2 * f >= frames {
+            volume += v;
+            error += e;
+            n += 1;
+            if faucet {
+                jet += jet_height(&world);
+            }
+        }
+        if !faucet && !arrived {
+            let x = crate::validation::surge_front(
+                &world.particles().pos,
+                min[0],
+                min[2],
+                2.0 * spacing,
+                spacing,
+            );
+            arrived = x >= max[0] - min[0] - spacing;
+            front += x as f64;
+            fronts += 1;
+        }
+    }
+    let n = n.max(1) as f64;
+    Ok(Observables {
+        jet: faucet.then_some(jet / n),
+        volume: volume / n,
+        mean_error: error / n,
+        front: (!faucet).then_some(front / fronts.max(1) as f64),
+    })
+}
+
 /// The ballistic apex of a jet leaving the faucet's top at the pump speed, m above the
 /// floor: `height + v²/2g`.
 pub fn ballistic_apex(scene: &SceneParams) -> f64 {

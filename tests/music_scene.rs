@@ -22,16 +22,10 @@ fn play(scene: Scene, steps: u64, mut each: impl FnMut(&World, &Conductor)) -> W
     world
 }
 
-/// The highest particle above the faucet (within 0.5 m of its axis), m.
+/// The jet's height: the highest particle above the faucet but a few of spray (the
+/// project's one jet measure, `physics::jet_height`), m.
 fn jet_top(world: &World) -> f32 {
-    let [cx, cy] = world.params().faucet_center();
-    world
-        .particles()
-        .pos
-        .iter()
-        .filter(|p| (p.x - cx).hypot(p.y - cy) < 0.5)
-        .map(|p| p.z)
-        .fold(0.0, f32::max)
+    fountain::physics::jet_height(world) as f32
 }
 
 #[test]

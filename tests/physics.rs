@@ -5,8 +5,8 @@ use fountain::physics::{
     Resolution, column_scene, dam_break, dam_break_scene, energy_history, jet_apex, jet_frames,
     jet_scene, nearest_neighbour_percentile, resting_column,
 };
-use fountain::sim::params::Block;
-use fountain::sim::{Health, World};
+use fountain::sim::params::{Block, EffectRate};
+use fountain::sim::{Health, SceneParams, World};
 
 #[test]
 fn a_resting_column_keeps_its_height() {
@@ -101,15 +101,21 @@ fn squeezed_water_shows_in_the_diagnostics() {
 }
 
 fn check_jet(speed: f32, iterations: u32, substeps: u32) {
+    check_jet_at(speed, iterations, substeps, EffectRate::Substep);
+}
+
+fn check_jet_at(speed: f32, iterations: u32, substeps: u32, effects: EffectRate) {
     let r = Resolution {
         iterations,
         substeps,
         spacing: 0.1,
     };
-    let jet = jet_apex(r.apply(&jet_scene(speed)), jet_frames(speed)).unwrap();
+    let mut scene = r.apply(&jet_scene(speed));
+    scene.time.effects = effects;
+    let jet = jet_apex(scene, jet_frames(speed)).unwrap();
     assert!(
         jet.error().abs() < 0.05,
-        "{speed} m/s at {iterations} iterations, {substeps} substeps: apex {:.3} m, ballistic {:.3} m ({:+.1} %)",
+        "{speed} m/s at {iterations} iterations, {substeps} substeps, effects every {effects:?}: apex {:.3} m, ballistic {:.3} m ({:+.1} %)",
         jet.apex,
         jet.ballistic,
         100.0 * jet.error()
@@ -139,7 +145,11 @@ fn a_10_m_s_jet_tops_out_at_its_ballistic_height_with_many_iterations() {
 
 #[test]
 fn the_dam_break_follows_martin_and_moyce() {
-    let d = dam_break(Resolution::default().apply(&dam_break_scene()), 200).unwrap();
+    check_dam_break(Resolution::default().apply(&dam_break_scene()));
+}
+
+fn check_dam_break(scene: SceneParams) {
+    let d = dam_break(scene, 200).unwrap();
     assert!(d.points >= 12, "only {} points compared", d.points);
     // An inviscid solver on a frictionless floor leads the experiment, whose front was
     // held back by the opening of its gate (the early points, T < 2) and by the floor;
@@ -170,6 +180,37 @@ fn the_dam_break_follows_martin_and_moyce() {
         100.0 * late_mean,
         100.0 * d.mean_deviation
     );
+}
+
+/// Vorticity confinement and XSPH once a step (`time.effects = "step"`, the shipped
+/// fountain's saving) keep every law the substep rate keeps: the jets' ballistic apex,
+/// the column's height and rest, the dam break.
+#[test]
+fn the_effects_once_a_step_keep_the_physics() {
+    for (iterations, substeps) in [(4, 4), (1, 8)] {
+        check_jet_at(6.0, iterations, substeps, EffectRate::Step);
+        check_jet_at(10.0, iterations, substeps, EffectRate::Step);
+    }
+    let mut column = Resolution::default().apply(&column_scene());
+    column.time.effects = EffectRate::Step;
+    let c = resting_column(column.clone(), 120).unwrap();
+    assert!(
+        c.volume_change().abs() < 0.02,
+        "the column's fill height is {:.3} m ({:+.2} %)",
+        c.fill_height,
+        100.0 * c.volume_change()
+    );
+    let mut world = World::new(column).unwrap();
+    for _ in 0..300 {
+        world.step();
+    }
+    let mut speeds: Vec<f32> = world.particles().vel.iter().map(|v| v.length()).collect();
+    let mid = speeds.len() / 2;
+    let median = *speeds.select_nth_unstable_by(mid, f32::total_cmp).1;
+    assert!(median < 0.05, "median speed {median} m/s after 5 s");
+    let mut dam = Resolution::default().apply(&dam_break_scene());
+    dam.time.effects = EffectRate::Step;
+    check_dam_break(dam);
 }
 
 #[test]

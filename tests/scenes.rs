@@ -101,6 +101,13 @@ fn out_of_range_values_name_the_key_and_the_range() {
         ("[fluid]\nspacing = 0.0\n", "fluid.spacing", "0.001..=10"),
         ("[fluid]\nspacing = 0.001\n", "fluid.spacing", "cells"),
         ("[tensile]\nk = 0.5\n", "tensile.k", "0..=0.1"),
+        (
+            "[time]\neffects = \"step\"\n[viscosity]\nenabled = true\nc = 0.5\n",
+            "viscosity.c",
+            "≤ 1",
+        ),
+        // An unknown rate names itself and the two there are (`substep` or `step`).
+        ("[time]\neffects = \"often\"\n", "substep", "often"),
         ("[fountain]\nspeed = 500.0\n", "fountain.speed", "0..=200"),
         ("[fountain]\nspeed = nan\n", "fountain.speed", "0..=200"),
         ("gravity = [0.0, 0.0, inf]\n", "gravity", "finite"),

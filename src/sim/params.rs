@@ -86,6 +86,25 @@ pub struct TimeParams {
     /// clamps every velocity to the speed they can hold, `max_cfl·h·max_substeps/dt`,
     /// and says so in the diagnostics (`clamped`, `speed_limit`).
     pub max_substeps: u32,
+    /// How often vorticity confinement and XSPH act (default: [`EffectRate::Substep`]).
+    pub effects: EffectRate,
+}
+
+/// How often the velocity effects (vorticity confinement, XSPH) act.
+///
+/// Both are rates per second: confinement is a force, and XSPH's `c` is scaled by the
+/// time it covers ([`XSPH_REFERENCE_DT`]). So they can act once per step, over the whole
+/// step, as well as once per substep over each: the same in the limit of small steps,
+/// and their pass then costs a quarter at four substeps (docs/SOLVER.md, "Effects once
+/// a step").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EffectRate {
+    /// After every substep's solve, over the substep (Macklin & Müller's Algorithm 1).
+    #[default]
+    Substep,
+    /// After the last substep's solve, over the whole step.
+    Step,
 }
 
 /// Default CFL number of [`TimeParams::max_cfl`].
@@ -100,6 +119,7 @@ impl Default for TimeParams {
             substeps: 4,
             max_cfl: DEFAULT_MAX_CFL,
             max_substeps: DEFAULT_MAX_SUBSTEPS,
+            effects: EffectRate::Substep,
         }
     }
 }
@@ -513,6 +533,20 @@ impl SceneParams {
             vi.c.is_finite() && (0.0..=1.0).contains(&vi.c),
             "0..=1",
         )?;
+        // `c` is per 1/240 s; over a longer time it pulls harder, and beyond a whole
+        // pull towards the neighbours' mean it overshoots it.
+        let effect_dt = match t.effects {
+            EffectRate::Substep => t.substep_dt(),
+            EffectRate::Step => t.dt,
+        };
+        if vi.enabled {
+            check(
+                "viscosity.c",
+                vi.c,
+                vi.c * effect_dt / XSPH_REFERENCE_DT <= 1.0,
+                "c·(the time XSPH covers, a substep or with time.effects = \"step\" the step)/(1/240 s) ≤ 1",
+            )?;
+        }
 
         let p = &self.fountain;
         if let Some(c) = p.center {
@@ -541,6 +575,16 @@ impl SceneParams {
             allowed: format!("a scene within the particle budget; this one makes {e}"),
         })?;
         Ok(())
+    }
+
+    /// The same scene with every saving off: the effects every substep, every
+    /// constraint iteration run (no `target_error`). What `bench realtime` measures the
+    /// savings' accuracy against.
+    pub fn full_solve(&self) -> Self {
+        let mut s = self.clone();
+        s.time.effects = EffectRate::Substep;
+        s.solver.target_error = None;
+        s
     }
 
     /// Centre of the faucet on the floor, `[x, y]`.

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use super::fountain::unit_random;
 use super::grid::{BLOCK, NeighbourBlock};
-use super::params::{S_CORR_REFERENCE_DT, S_CORR_REFERENCE_H, XSPH_REFERENCE_DT};
+use super::params::{EffectRate, S_CORR_REFERENCE_DT, S_CORR_REFERENCE_H, XSPH_REFERENCE_DT};
 use super::simd::Sums;
 use super::simd::{self, Path};
 use super::{StageTimes, StepDiagnostics, World, vorticity};
@@ -152,22 +152,29 @@ impl World {
         mark(&mut times.solve);
         self.update_velocities();
         mark(&mut times.velocity);
-        match (self.params.vorticity.enabled, self.params.viscosity.enabled) {
-            (true, true) => {
-                self.apply_vorticity::<true>();
+        // The effects act every substep over it, or in the last one over the whole step.
+        let effect_dt = match self.params.time.effects {
+            EffectRate::Substep => Some(self.derived.dt),
+            EffectRate::Step if last => Some(self.params.time.dt),
+            EffectRate::Step => None,
+        };
+        let (vorticity, viscosity) = (self.params.vorticity.enabled, self.params.viscosity.enabled);
+        match (effect_dt, vorticity, viscosity) {
+            (Some(dt), true, true) => {
+                self.apply_vorticity::<true>(dt);
                 mark(&mut times.vorticity);
             }
-            (true, false) => {
-                self.apply_vorticity::<false>();
+            (Some(dt), true, false) => {
+                self.apply_vorticity::<false>(dt);
                 mark(&mut times.vorticity);
             }
-            (false, true) => {
-                self.apply_viscosity();
+            (Some(dt), false, true) => {
+                self.apply_viscosity(dt);
                 mark(&mut times.viscosity);
             }
-            (false, false) => {}
+            _ => {}
         }
-        if !self.params.viscosity.enabled && last {
+        if !viscosity && last {
             self.measure_density();
         }
         self.commit();
@@ -453,14 +460,15 @@ impl World {
         std::mem::swap(&mut s.pred, &mut s.pred_next);
     }
 
-    /// XSPH's `c` with the kernel's constants: `c · (dt/dt_ref) · V · poly6`. The pull
-    /// towards the neighbours' mean velocity is applied once a substep, so unscaled it
-    /// damped twice as much per second at twice the substeps (a viscosity that grew as
-    /// the substep shrank); scaled by the substep over [`XSPH_REFERENCE_DT`] it damps at
-    /// a rate per second, and at the reference substep it is the paper's `c`.
-    fn xsph_coefficient(&self) -> f32 {
+    /// XSPH's `c` with the kernel's constants, for a pull that covers `dt` (a substep, or
+    /// the whole step with `time.effects = "step"`): `c · (dt/dt_ref) · V · poly6`.
+    /// Applied once a substep unscaled, it damped twice as much per second at twice the
+    /// substeps (a viscosity that grew as the substep shrank); scaled by the time it
+    /// covers over [`XSPH_REFERENCE_DT`] it damps at a rate per second, and at the
+    /// reference substep it is the paper's `c`.
+    fn xsph_coefficient(&self, dt: f32) -> f32 {
         let d = self.derived;
-        let scale = d.dt / XSPH_REFERENCE_DT;
+        let scale = dt / XSPH_REFERENCE_DT;
         self.params.viscosity.c * scale * d.volume * d.kernels.poly6_coefficient()
     }
 
@@ -487,21 +495,21 @@ impl World {
     /// pass also takes the XSPH sums and the density at the final positions (as
     /// [`World::apply_viscosity`] would, from the same velocities), and the second applies
     /// both effects: `v_i += c Σ_j V (v_j − v_i) W_ij + dt ε (N × ω_i)`.
-    fn apply_vorticity<const XSPH: bool>(&mut self) {
+    fn apply_vorticity<const XSPH: bool>(&mut self, dt: f32) {
         match self.derived.path {
             #[cfg(target_arch = "x86_64")]
-            Path::Avx512(cpu) => self.vorticity_pass::<XSPH, _>(cpu),
-            _ => self.vorticity_pass::<XSPH, _>(simd::Portable),
+            Path::Avx512(cpu) => self.vorticity_pass::<XSPH, _>(cpu, dt),
+            _ => self.vorticity_pass::<XSPH, _>(simd::Portable, dt),
         }
     }
 
     /// [`World::apply_vorticity`] with the sums of one path.
-    fn vorticity_pass<const XSPH: bool, S: Sums>(&mut self, sums: S) {
+    fn vorticity_pass<const XSPH: bool, S: Sums>(&mut self, sums: S, dt: f32) {
         let d = self.derived;
         let k = d.kernels;
         let eps = self.params.vorticity.epsilon;
         let scale = d.volume * k.spiky_grad_coefficient();
-        let c = self.xsph_coefficient();
+        let c = self.xsph_coefficient(dt);
         let (rho0, walls) = (self.params.fluid.rest_density, d.walls);
         let s = &mut self.scratch;
         let blocks = self.grid.blocks();
@@ -535,26 +543,26 @@ impl World {
             if XSPH {
                 vi += xsph[i];
             }
-            *v = vi + d.dt * vorticity::confinement(eps, scale * sum, omega[i]);
+            *v = vi + dt * vorticity::confinement(eps, scale * sum, omega[i]);
         });
         std::mem::swap(&mut self.particles.vel, &mut s.vel_next);
     }
 
     /// XSPH viscosity, fused with the density measurement at the final positions:
     /// `v_i += c Σ_j V (v_j − v_i) W_ij` (poly6), `ρ_i = m (W(0) + Σ_j W_ij)` (spiky).
-    fn apply_viscosity(&mut self) {
+    fn apply_viscosity(&mut self, dt: f32) {
         match self.derived.path {
             #[cfg(target_arch = "x86_64")]
-            Path::Avx512(cpu) => self.viscosity_pass(cpu),
-            _ => self.viscosity_pass(simd::Portable),
+            Path::Avx512(cpu) => self.viscosity_pass(cpu, dt),
+            _ => self.viscosity_pass(simd::Portable, dt),
         }
     }
 
     /// [`World::apply_viscosity`] with the sums of one path.
-    fn viscosity_pass<S: Sums>(&mut self, sums: S) {
+    fn viscosity_pass<S: Sums>(&mut self, sums: S, dt: f32) {
         let d = self.derived;
         let k = d.kernels;
-        let c = self.xsph_coefficient();
+        let c = self.xsph_coefficient(dt);
         let (rho0, walls) = (self.params.fluid.rest_density, d.walls);
         let s = &mut self.scratch;
         let (pred, vel) = (&s.pred, &self.particles.vel);
@@ -689,12 +697,17 @@ fn gather<T: Copy + Send + Sync>(perm: &[u32], src: &[T], out: &mut [T]) {
 #[cfg(test)]
 mod xsph_tests {
     use super::super::World;
-    use super::super::params::{Block, SceneParams};
+    use super::super::params::{Block, EffectRate, SceneParams};
 
     /// How much of a shear wave `v_x = A sin(2π z / 1 m)` across a 1 m block of water (no
     /// gravity, no walls within reach, only XSPH and the constraint) is left after
     /// `seconds`, at `substeps` per 1/60 s step, XSPH coefficient `c` and `amplitude` `A`.
     fn shear_left(substeps: u32, c: f32, seconds: f32, amplitude: f32) -> f64 {
+        shear_left_at(EffectRate::Substep, substeps, c, seconds, amplitude)
+    }
+
+    /// [`shear_left`] with XSPH acting at `rate`.
+    fn shear_left_at(rate: EffectRate, substeps: u32, c: f32, seconds: f32, amplitude: f32) -> f64 {
         let mut s = SceneParams {
             gravity: [0.0; 3],
             ..SceneParams::default()
@@ -706,6 +719,7 @@ mod xsph_tests {
             max: [2.0; 3],
         }];
         s.time.substeps = substeps;
+        s.time.effects = rate;
         s.vorticity.enabled = false;
         s.tensile.enabled = false;
         s.viscosity.c = c;
@@ -747,6 +761,20 @@ mod xsph_tests {
         for d in &damped {
             assert!((d / damped[1] - 1.0).abs() < 0.1, "damped by {damped:?}");
         }
+    }
+
+    /// Once a step over the whole step, XSPH damps as much per second as every substep
+    /// over each (`time.effects = "step"`): the same rate, applied less often.
+    #[test]
+    fn xsph_once_a_step_damps_as_much_per_second() {
+        let every = 1.0 - shear_left_at(EffectRate::Substep, 4, 0.05, 0.5, 0.2);
+        let once = 1.0 - shear_left_at(EffectRate::Step, 4, 0.05, 0.5, 0.2);
+        eprintln!("shear damped in 0.5 s: {once} once a step, {every} every substep");
+        assert!(every > 0.1, "damped by {every}");
+        assert!(
+            (once / every - 1.0).abs() < 0.05,
+            "damped by {once} once a step, {every} every substep"
+        );
     }
 
     /// XSPH is linear in the velocities, so it damps a slow wave by the same share as a
