@@ -7,7 +7,9 @@ use std::time::{Duration, Instant};
 use crate::config::node::PacingConfig;
 use crate::frame::Frame;
 use crate::node::{Inbox, Input, Node, NodeOptions, Sink, SinkError, Status, SystemClock};
-use crate::sim::{StageTimes, World};
+use crate::physics::Observables;
+use crate::sim::params::EffectRate;
+use crate::sim::{SceneParams, StageTimes, World};
 
 /// What a timed run measured.
 #[derive(Clone, Debug, Default)]
@@ -141,6 +143,43 @@ impl RealtimeRun {
             self.buffers as f64 / self.particles.max(1) as f64,
         )
     }
+}
+
+/// The header of [`savings_row`]'s table.
+pub const SAVINGS_HEADER: &str = "| scene | savings on | jet height: with / full solve | filled volume | mean compression error | dam-break front |\n|---|---|---|---|---|---|";
+
+/// One row of `bench realtime`'s accuracy table: `with` the scene's savings against
+/// `full`, its [`SceneParams::full_solve`](crate::sim::SceneParams::full_solve).
+pub fn savings_row(scene: &SceneParams, with: &Observables, full: &Observables) -> String {
+    let mut savings = Vec::new();
+    if scene.time.effects == EffectRate::Step {
+        savings.push("effects once a step".to_string());
+    }
+    if let Some(e) = scene.solver.target_error {
+        savings.push(format!("target_error {e} %"));
+    }
+    let savings = if savings.is_empty() {
+        "none (the full solve)".to_string()
+    } else {
+        savings.join(", ")
+    };
+    let rel = |a: f64, b: f64| 100.0 * (a / b - 1.0);
+    let pair = |a: Option<f64>, b: Option<f64>, unit: &str| match (a, b) {
+        (Some(a), Some(b)) => format!("{a:.3} / {b:.3} {unit} ({:+.2} %)", rel(a, b)),
+        _ => "–".to_string(),
+    };
+    format!(
+        "| {} | {savings} | {} | {:.3} / {:.3} m³ ({:+.3} %) | {:.4} / {:.4} % ({:+.4} pp) | {} |",
+        scene.name,
+        pair(with.jet, full.jet, "m"),
+        with.volume,
+        full.volume,
+        rel(with.volume, full.volume),
+        with.mean_error,
+        full.mean_error,
+        with.mean_error - full.mean_error,
+        pair(with.front, full.front, "m"),
+    )
 }
 
 /// Resident memory of this process, bytes (Linux `/proc/self/status`; 0 elsewhere).

@@ -238,6 +238,74 @@ fn realtime_reports_the_node_loop_with_both_transports_publishing() {
         assert!(cells[6].contains(sink), "{row}");
     }
     assert!(!cells[6].contains("(0.00 ms)"), "{row}");
+    // The memory column ends with the solver's own buffers per particle.
+    let buffers: f64 = cells[7]
+        .rsplit(", ")
+        .next()
+        .and_then(|b| b.strip_suffix(" B"))
+        .and_then(|b| b.parse().ok())
+        .unwrap_or_else(|| panic!("no buffer figure: {row}"));
+    assert!((48.0..=512.0).contains(&buffers), "{row}");
+    // small.toml runs no saving: its accuracy row says so, and is its own reference.
+    let accuracy = savings_row(&table, "small");
+    assert_eq!(accuracy[1], "none (the full solve)", "{accuracy:?}");
+    assert!(accuracy[3].contains("(+0.000 %)"), "{accuracy:?}");
+}
+
+/// The cells of the accuracy table's row for `scene` in `bench realtime`'s output.
+fn savings_row(table: &str, scene: &str) -> Vec<String> {
+    let (_, accuracy) = table
+        .split_once("against the same scene's full solve")
+        .unwrap_or_else(|| panic!("no accuracy table: {table}"));
+    let row = accuracy
+        .lines()
+        .find(|l| l.starts_with(&format!("| {scene} |")))
+        .unwrap_or_else(|| panic!("no accuracy row for {scene}: {table}"));
+    row.trim_matches('|')
+        .split('|')
+        .map(|c| c.trim().to_string())
+        .collect()
+}
+
+#[test]
+fn realtime_measures_the_savings_against_the_full_solve() {
+    let dir = tmp("realtime-savings");
+    let scene = dir.join("small_step.toml");
+    let text = std::fs::read_to_string("config/small.toml")
+        .unwrap()
+        .replacen("[time]\n", "[time]\neffects = \"step\"\n", 1);
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("out");
+    let args = [
+        "bench",
+        "realtime",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--seconds",
+        "0.5",
+        "--no-ros2",
+        "--no-iox2",
+        "--threads",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (ok, stdout, stderr) = fountain(&args, LIMIT);
+    assert!(ok, "{stderr}");
+    let cells = savings_row(&stdout, "small");
+    assert_eq!(cells[1], "effects once a step", "{cells:?}");
+    // A faucet: a jet and no dam-break front; each within the savings' budget of the
+    // full solve (issue 15: jet 2 %, volume 1 %, mean error 0.05 points).
+    let diff = |cell: &str| -> f64 {
+        cell.rsplit_once('(')
+            .and_then(|(_, d)| d.split(' ').next())
+            .and_then(|d| d.parse().ok())
+            .unwrap_or_else(|| panic!("no difference in {cell:?}"))
+    };
+    assert_eq!(cells[5], "–", "{cells:?}");
+    assert!(diff(&cells[2]).abs() < 2.0, "{cells:?}");
+    assert!(diff(&cells[3]).abs() < 1.0, "{cells:?}");
+    assert!(diff(&cells[4]).abs() < 0.05, "{cells:?}");
 }
 
 #[test]

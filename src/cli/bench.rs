@@ -266,6 +266,7 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
         },
         RealtimeRun::HEADER
     );
+    let mut accuracy = Vec::new();
     for scene in &args.scenes {
         let rss = resident_bytes();
         let (world, music) = load_world(&WorldArgs {
@@ -310,8 +311,39 @@ fn bench_realtime(args: BenchRealtimeArgs) -> Result<()> {
         }
         table += &run.row();
         table.push('\n');
+        accuracy.push(savings_accuracy(scene, args.seconds)?);
+    }
+    table += &format!(
+        "\nThe savings against the same scene's full solve (effects every substep, every iteration; both run headless for {} simulated s, without their music; second half's means, and the dam-break front's mean while it runs):\n\n{}\n",
+        args.seconds,
+        fountain::bench::SAVINGS_HEADER
+    );
+    for row in accuracy {
+        table += &row;
+        table.push('\n');
     }
     publish_table(&args.out.join("realtime.md"), &table)
+}
+
+/// The row of `bench realtime`'s accuracy table for `scene`: what it shows with its
+/// savings against its full solve.
+fn savings_accuracy(scene: &std::path::Path, seconds: f64) -> Result<String> {
+    let params = fountain::config::load_scene(scene)
+        .with_context(|| format!("cannot load {}", scene.display()))?
+        .sim;
+    let frames = (seconds / params.time.dt as f64).ceil().max(1.0) as u64;
+    let full = params.full_solve();
+    eprintln!("{}: its savings against its full solve ...", params.name);
+    let (with, without) = if full == params {
+        let o = fountain::physics::observe(params.clone(), frames)?;
+        (o, o)
+    } else {
+        (
+            fountain::physics::observe(params.clone(), frames)?,
+            fountain::physics::observe(full.clone(), frames)?,
+        )
+    };
+    Ok(fountain::bench::savings_row(&params, &with, &without))
 }
 
 fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
