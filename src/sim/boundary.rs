@@ -131,7 +131,32 @@ impl Walls {
     }
 
     /// The walls' density and gradient at `x`.
+    #[inline]
     pub fn sample(&self, x: Vec3A) -> WallSample {
+        let lo = (x - self.min) * self.inv_h;
+        let hi = (self.max - x) * self.inv_h;
+        let near = lo.cmplt(Vec3A::ONE).bitmask() | (hi.cmplt(Vec3A::ONE).bitmask() << 3);
+        if near.count_ones() == 1 {
+            // One plane within reach (a floor, a face away from the edges: most samples):
+            // what the general sum below gives for one plane, term for term.
+            let k = near.trailing_zeros() as usize;
+            let (a, q, sign) = if k < 3 {
+                (k, lo[k].max(0.0), 1.0)
+            } else {
+                (k - 3, hi[k - 3].max(0.0), -1.0)
+            };
+            let mut grad = Vec3A::ZERO;
+            grad[a] = 0.0 - sign * plane_spiky(q);
+            return WallSample {
+                density: self.psi * (0.0 + plane_density(q)),
+                grad: grad * (self.psi * self.inv_h),
+            };
+        }
+        self.sample_corner(x)
+    }
+
+    /// [`Walls::sample`] where planes meet (or none is near): inclusion and exclusion.
+    fn sample_corner(&self, x: Vec3A) -> WallSample {
         // Active planes per axis: (distance in units of h, sign of ∂d/∂x).
         let mut planes: [[(f32, f32); 2]; 3] = [[(1.0, 0.0); 2]; 3];
         let mut count = [0usize; 3];
@@ -397,6 +422,35 @@ mod tests {
 
     fn close(a: f32, b: f32, tol: f32) -> bool {
         (a - b).abs() <= tol
+    }
+
+    /// The one-plane shortcut of `sample` is the general sum's answer bit for bit, on
+    /// each of the six planes, at every depth and away from the edges and corners.
+    #[test]
+    fn one_plane_gives_what_the_general_sum_gives() {
+        let basin = Basin {
+            min: Vec3A::new(-1.0, 0.0, 2.0),
+            max: Vec3A::new(3.0, 1.5, 5.0),
+            restitution: 0.0,
+        };
+        let walls = Walls::new(&basin, 0.2, 0.1);
+        let centre = 0.5 * (basin.min + basin.max);
+        let mut checked = 0;
+        for a in 0..3 {
+            for k in 0..=400 {
+                let d = 0.21 * k as f32 / 400.0;
+                for (plane, inward) in [(basin.min[a], 1.0), (basin.max[a], -1.0)] {
+                    let mut x = centre;
+                    x[a] = plane + inward * d;
+                    let (fast, general) = (walls.sample(x), walls.sample_corner(x));
+                    let bits =
+                        |s: WallSample| (s.density.to_bits(), s.grad.to_array().map(f32::to_bits));
+                    assert_eq!(bits(fast), bits(general), "axis {a}, {d} m from {plane}");
+                    checked += usize::from(d < 0.2);
+                }
+            }
+        }
+        assert!(checked > 2000);
     }
 
     #[test]
