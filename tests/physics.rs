@@ -12,14 +12,7 @@ use fountain::sim::{Health, SceneParams, World};
 fn a_resting_column_keeps_its_height() {
     let scene = Resolution::default().apply(&column_scene());
     let n = 10 * 6 * 20;
-    let c = resting_column(scene.clone(), 120).unwrap();
-    // Its fill height (2·mean z) is its volume over the floor's area.
-    assert!(
-        c.volume_change().abs() < 0.02,
-        "the 2 m column's fill height is {:.3} m ({:+.2} %)",
-        c.fill_height,
-        100.0 * c.volume_change()
-    );
+    let c = check_column_volume(scene.clone());
     assert!(
         (c.top - 2.0).abs() < 0.04,
         "its surface is at {:.3} m, not 2 m",
@@ -42,6 +35,26 @@ fn a_resting_column_keeps_its_height() {
     assert_eq!(d.health().0, Health::Ok, "{d:?}");
 }
 
+/// Rests the 2 m column of `scene` for 2 s; its fill height (2·mean z), its volume over
+/// the floor's area, must stay within 2 %.
+fn check_column_volume(scene: SceneParams) -> fountain::physics::ColumnResult {
+    let c = resting_column(scene, 120).unwrap();
+    assert!(
+        c.volume_change().abs() < 0.02,
+        "the 2 m column's fill height is {:.3} m ({:+.2} %)",
+        c.fill_height,
+        100.0 * c.volume_change()
+    );
+    c
+}
+
+/// The median particle speed, m/s.
+fn median_speed(world: &World) -> f32 {
+    let mut speeds: Vec<f32> = world.particles().vel.iter().map(|v| v.length()).collect();
+    let mid = speeds.len() / 2;
+    *speeds.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
 #[test]
 fn water_at_rest_comes_to_rest_whatever_the_solve_costs() {
     // A column in hydrostatic equilibrium has nothing to move it: once the settling of
@@ -62,9 +75,7 @@ fn water_at_rest_comes_to_rest_whatever_the_solve_costs() {
                 energy.push(world.diagnostics().kinetic_energy);
             }
         }
-        let mut speeds: Vec<f32> = world.particles().vel.iter().map(|v| v.length()).collect();
-        let mid = speeds.len() / 2;
-        let median = *speeds.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let median = median_speed(&world);
         let what = format!("{iterations} iterations, {substeps} substeps");
         assert!(median < 0.05, "{what}: median speed {median} m/s after 5 s");
         assert!(
@@ -193,20 +204,12 @@ fn the_effects_once_a_step_keep_the_physics() {
     }
     let mut column = Resolution::default().apply(&column_scene());
     column.time.effects = EffectRate::Step;
-    let c = resting_column(column.clone(), 120).unwrap();
-    assert!(
-        c.volume_change().abs() < 0.02,
-        "the column's fill height is {:.3} m ({:+.2} %)",
-        c.fill_height,
-        100.0 * c.volume_change()
-    );
+    check_column_volume(column.clone());
     let mut world = World::new(column).unwrap();
     for _ in 0..300 {
         world.step();
     }
-    let mut speeds: Vec<f32> = world.particles().vel.iter().map(|v| v.length()).collect();
-    let mid = speeds.len() / 2;
-    let median = *speeds.select_nth_unstable_by(mid, f32::total_cmp).1;
+    let median = median_speed(&world);
     assert!(median < 0.05, "median speed {median} m/s after 5 s");
     let mut dam = Resolution::default().apply(&dam_break_scene());
     dam.time.effects = EffectRate::Step;
