@@ -270,6 +270,11 @@ pub fn diagnostics_message(
             kv("governor_floor", g.floor.to_string()),
             kv("governor_ceiling", g.ceiling.to_string()),
             kv(
+                "governor_effects",
+                g.effects
+                    .map_or("the scene's".into(), |r| format!("{r:?}").to_lowercase()),
+            ),
+            kv(
                 "governor_mean_iterations",
                 format!("{:.2}", g.mean_iterations()),
             ),

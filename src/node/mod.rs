@@ -127,6 +127,9 @@ pub struct GovernorStatus {
     pub floor: u32,
     /// Most iterations it goes up to.
     pub ceiling: u32,
+    /// The effects rate it chose for the next step; `None` where the scene's stands
+    /// (its effects act once a step already, or it has none).
+    pub effects: Option<crate::sim::params::EffectRate>,
     /// Its last choice.
     pub choice: Choice,
     /// The last observed step's wall time (publishing included) over the budget `dt`.
@@ -375,6 +378,17 @@ pub fn rejection_kind(r: &Rejection) -> String {
     format!("{}: {}", r.source_name, words.join(" "))
 }
 
+/// Whether the governor may take the effects to once a step before it takes iterations:
+/// the scene runs vorticity or XSPH every substep, and may run them once a step.
+fn effects_rung(scene: &crate::sim::SceneParams) -> bool {
+    use crate::sim::params::EffectRate;
+    let mut once = scene.clone();
+    once.time.effects = EffectRate::Step;
+    scene.time.effects == EffectRate::Substep
+        && (scene.vorticity.enabled || scene.viscosity.enabled)
+        && once.validate().is_ok()
+}
+
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
     pub fn new(mut world: World, clock: C, options: NodeOptions) -> Self {
@@ -389,6 +403,7 @@ impl<C: NodeClock> Node<C> {
                 overrun: g.overrun,
                 slack: g.slack,
                 patience: g.patience,
+                effects_rung: effects_rung(world.params()),
                 ..GovernorParams::new(dt, ceiling)
             });
             if let Err(e) = world.set_iterations(governor.iterations()) {
@@ -414,6 +429,7 @@ impl<C: NodeClock> Node<C> {
                 iterations: g.iterations(),
                 floor: g.params().floor,
                 ceiling: g.params().ceiling,
+                effects: g.effects(),
                 choice: g.last_choice(),
                 load: 0.0,
                 lowered: 0,
@@ -564,6 +580,10 @@ impl<C: NodeClock> Node<C> {
                 self.status.points_rate_hz = hz;
                 format!("points rate = {hz} Hz")
             }
+            Input::SetEffects(rate) => match self.world.set_effects(rate) {
+                Ok(()) => format!("effects every {rate:?}").to_lowercase(),
+                Err(e) => self.count_rejection(Rejection::new("effects", e)),
+            },
         }
     }
 
@@ -727,6 +747,7 @@ impl<C: NodeClock> Node<C> {
             Choice::Behind => st.behind += 1,
             Choice::Hold => {}
         }
+        st.effects = g.effects();
         if next != before {
             log::debug!(
                 "governor: {:?} to {next} iterations (step load {:.2})",
@@ -738,6 +759,20 @@ impl<C: NodeClock> Node<C> {
                 s.applied(&input);
             }
             if let Err(e) = self.world.set_iterations(next) {
+                log::warn!("governor: {e}");
+            }
+        }
+        // Against the world's rate, not the governor's last: a reset or a new ceiling
+        // starts the governor over at the top of its ladder.
+        if let Some(rate) = g.effects()
+            && rate != self.world.params().time.effects
+        {
+            log::debug!("governor: {:?}: effects every {rate:?}", st.choice);
+            let input = Input::SetEffects(rate);
+            for s in &mut self.sinks {
+                s.applied(&input);
+            }
+            if let Err(e) = self.world.set_effects(rate) {
                 log::warn!("governor: {e}");
             }
         }

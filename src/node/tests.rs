@@ -5,7 +5,7 @@ use std::rc::Rc;
 
 use super::*;
 use crate::sim::SceneParams;
-use crate::sim::params::Block;
+use crate::sim::params::{Block, EffectRate};
 
 /// A 0.3 m block with the faucet at its corner, in a 1 m box: the smallest fountain (the
 /// web view's tests use it too).
@@ -303,10 +303,18 @@ fn governed(governor: GovernorConfig) -> (Node<MockClock>, Rc<RefCell<Machine>>)
     })
 }
 
+/// A governed node over [`world`] with its effects once a step already, so that the
+/// governor's only knob is the iterations.
 fn governed_with(options: NodeOptions) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
+    let mut w = world();
+    w.set_effects(EffectRate::Step).unwrap();
+    governed_over(w, options)
+}
+
+fn governed_over(w: World, options: NodeOptions) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
     let clock = MockClock::default();
     let machine = Rc::new(RefCell::new(Machine::default()));
-    let mut n = Node::new(world(), clock.clone(), options);
+    let mut n = Node::new(w, clock.clone(), options);
     n.add_sink(Box::new(MachineSink(machine.clone(), clock)));
     n.repace();
     (n, machine)
@@ -321,6 +329,51 @@ fn run_steps(n: &mut Node<MockClock>, steps: u64) {
         guard += 1;
         assert!(guard < 1_000_000);
     }
+}
+
+#[test]
+fn the_governor_takes_the_effects_to_once_a_step_before_it_takes_an_iteration() {
+    let w = world();
+    assert_eq!(w.params().time.effects, EffectRate::Substep);
+    let options = NodeOptions {
+        governor: GovernorConfig {
+            enabled: true,
+            floor: 2,
+            ceiling: Some(4),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (mut n, m) = governed_over(w, options);
+    let dt = Duration::from_secs_f64(n.world().params().time.dt as f64);
+    m.borrow_mut().per_iteration = dt;
+    run_steps(&mut n, 3);
+    {
+        let m = m.borrow();
+        // Step 1 overran: the effects went once a step, the iterations stayed; step 2
+        // overran too: the iterations went to the floor.
+        assert_eq!(m.iterations[..3], [4, 4, 2], "{:?}", m.iterations);
+        // (The ceiling is the scene's count, so no starting count is announced.)
+        assert_eq!(
+            m.applied,
+            [Input::SetEffects(EffectRate::Step), Input::SetIterations(2)]
+        );
+    }
+    assert_eq!(n.world().params().time.effects, EffectRate::Step);
+    assert_eq!(n.status().governor.unwrap().effects, Some(EffectRate::Step));
+    // Cheap steps: the iterations climb back first, the effects return last.
+    m.borrow_mut().per_iteration = Duration::from_micros(10);
+    run_steps(&mut n, 60);
+    let m = m.borrow();
+    assert_eq!(
+        m.applied[2..],
+        [
+            Input::SetIterations(3),
+            Input::SetIterations(4),
+            Input::SetEffects(EffectRate::Substep)
+        ]
+    );
+    assert_eq!(n.world().params().time.effects, EffectRate::Substep);
 }
 
 #[test]

@@ -1,7 +1,13 @@
-//! The real-time governor: keeps a paced run in real time by trading solver iterations
-//! for speed. Pure: it is given each step's wall time and answers with the iterations
-//! for the next step, so a test drives it with synthetic timings and the node loop (or
+//! The real-time governor: keeps a paced run in real time by trading solver work for
+//! speed. Pure: it is given each step's wall time and answers with the setting for the
+//! next step, so a test drives it with synthetic timings and the node loop (or
 //! `fountain simulate --governor`) with measured ones.
+//!
+//! Its ladder, from the most accurate rung down: the scene's effects rate and the
+//! ceiling's iterations; then, for a scene whose vorticity or XSPH act every substep,
+//! the same iterations with the effects once a step (`time.effects = "step"`, which the
+//! physics tests show costs no accuracy the laws can see: docs/SOLVER.md); then fewer
+//! iterations, down to the floor. Raising climbs back the same way.
 //!
 //! Lowering is immediate (an overrun is late already), raising needs `patience`
 //! consecutive steps of slack: the band between `slack` and `overrun` of the budget is
@@ -12,6 +18,8 @@
 //! [`World::set_iterations`](super::World::set_iterations) with the answer.
 
 use std::time::Duration;
+
+use super::params::EffectRate;
 
 /// How the governor decides.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,6 +37,9 @@ pub struct GovernorParams {
     pub slack: f32,
     /// Consecutive slack steps before it raises by one (default: `10`).
     pub patience: u32,
+    /// Whether the effects rate is a rung above the iterations: the scene runs vorticity
+    /// or XSPH every substep, so once a step is a saving (default: `false`).
+    pub effects_rung: bool,
 }
 
 impl GovernorParams {
@@ -41,6 +52,7 @@ impl GovernorParams {
             overrun: 0.9,
             slack: 0.6,
             patience: 10,
+            effects_rung: false,
         }
     }
 }
@@ -50,9 +62,9 @@ impl GovernorParams {
 pub enum Choice {
     /// Keep the iterations.
     Hold,
-    /// The step overran: fewer iterations.
+    /// The step overran: the effects once a step, or fewer iterations.
     Lower,
-    /// Enough slack for long enough: one more iteration.
+    /// Enough slack for long enough: one more iteration, or the effects every substep.
     Raise,
     /// The step overran at the floor: it cannot keep real time.
     Behind,
@@ -63,6 +75,7 @@ pub enum Choice {
 pub struct Governor {
     params: GovernorParams,
     iterations: u32,
+    effects: EffectRate,
     slack_steps: u32,
     last: Choice,
 }
@@ -74,6 +87,7 @@ impl Governor {
         let params = GovernorParams { floor, ..params };
         Self {
             iterations: params.ceiling.max(floor),
+            effects: EffectRate::Substep,
             params,
             slack_steps: 0,
             last: Choice::Hold,
@@ -83,6 +97,12 @@ impl Governor {
     /// Iterations for the next step.
     pub fn iterations(&self) -> u32 {
         self.iterations
+    }
+
+    /// The effects rate for the next step, where [`GovernorParams::effects_rung`] lets
+    /// it choose; `None` where the scene's own rate stands.
+    pub fn effects(&self) -> Option<EffectRate> {
+        self.params.effects_rung.then_some(self.effects)
     }
 
     /// The last choice.
@@ -96,16 +116,22 @@ impl Governor {
     }
 
     /// Takes the wall time of the step just run (at [`Governor::iterations`]) and
-    /// returns the iterations for the next one. An overrun scales the iterations by the
-    /// budget's share of the step time (the solve is most of a step, so cost is about
-    /// proportional), by at least one, down to the floor.
+    /// returns the iterations for the next one. An overrun first moves the effects to
+    /// once a step (where [`GovernorParams::effects_rung`]), then scales the iterations
+    /// by the budget's share of the step time (the solve is most of a step, so cost is
+    /// about proportional), by at least one, down to the floor. Slack raises the
+    /// iterations to the ceiling, then the effects back to every substep.
     pub fn observe(&mut self, step_wall: Duration) -> u32 {
         let p = &self.params;
         let budget = p.budget.as_secs_f64().max(1e-9);
         let load = step_wall.as_secs_f64() / budget;
+        let effects_rung = p.effects_rung;
         self.last = if load > p.overrun as f64 {
             self.slack_steps = 0;
-            if self.iterations <= p.floor {
+            if effects_rung && self.effects == EffectRate::Substep {
+                self.effects = EffectRate::Step;
+                Choice::Lower
+            } else if self.iterations <= p.floor {
                 Choice::Behind
             } else {
                 let scaled = (self.iterations as f64 * p.overrun as f64 / load).floor() as u32;
@@ -114,9 +140,15 @@ impl Governor {
             }
         } else if load < p.slack as f64 {
             self.slack_steps += 1;
-            if self.slack_steps >= p.patience && self.iterations < p.ceiling {
+            if self.slack_steps < p.patience {
+                Choice::Hold
+            } else if self.iterations < p.ceiling {
                 self.slack_steps = 0;
                 self.iterations += 1;
+                Choice::Raise
+            } else if effects_rung && self.effects == EffectRate::Step {
+                self.slack_steps = 0;
+                self.effects = EffectRate::Substep;
                 Choice::Raise
             } else {
                 Choice::Hold
@@ -208,6 +240,55 @@ mod tests {
         g.observe(ms(100.0));
         let its = simulate(&mut g, 0.5, 0.1, 400);
         assert_eq!(*its.last().unwrap(), 16);
+    }
+
+    #[test]
+    fn the_effects_go_once_a_step_before_an_iteration_goes_and_come_back_last() {
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.effects_rung = true;
+        let mut g = Governor::new(p);
+        assert_eq!(
+            (g.iterations(), g.effects()),
+            (4, Some(EffectRate::Substep))
+        );
+        // The first overrun takes the effects rung, whatever its size.
+        assert_eq!(g.observe(ms(40.0)), 4);
+        assert_eq!(
+            (g.last_choice(), g.effects()),
+            (Choice::Lower, Some(EffectRate::Step))
+        );
+        // The next lowers the iterations (4 · 0.9/2 = 1.8 → 1).
+        assert_eq!(g.observe(ms(20.0)), 1);
+        assert_eq!(g.effects(), Some(EffectRate::Step));
+        // Slack: the iterations climb back to the ceiling first ...
+        let mut raises = Vec::new();
+        for _ in 0..100 {
+            let before = (g.iterations(), g.effects());
+            g.observe(ms(1.0));
+            if (g.iterations(), g.effects()) != before {
+                raises.push((g.iterations(), g.effects()));
+            }
+        }
+        let step = Some(EffectRate::Step);
+        // ... and the effects return to every substep last.
+        assert_eq!(
+            raises,
+            [
+                (2, step),
+                (3, step),
+                (4, step),
+                (4, Some(EffectRate::Substep))
+            ]
+        );
+        assert_eq!(g.last_choice(), Choice::Hold);
+    }
+
+    #[test]
+    fn without_the_rung_the_effects_are_the_scenes() {
+        let mut g = Governor::new(GovernorParams::new(ms(10.0), 4));
+        assert_eq!(g.effects(), None);
+        assert_eq!(g.observe(ms(40.0)), 1);
+        assert_eq!(g.effects(), None);
     }
 
     #[test]

@@ -368,6 +368,16 @@ impl World {
         Ok(())
     }
 
+    /// Sets how often vorticity confinement and XSPH act; refused (and nothing changed)
+    /// where XSPH's pull over the time it would cover passes the neighbours' mean.
+    pub fn set_effects(&mut self, rate: params::EffectRate) -> Result<(), InvalidParam> {
+        let mut p = self.params.clone();
+        p.time.effects = rate;
+        p.validate()?;
+        self.params.time.effects = rate;
+        Ok(())
+    }
+
     /// The neighbours of the particle at (cell-order) index `i`, as the last substep
     /// listed them.
     pub fn neighbours(&self, i: usize) -> &[u32] {

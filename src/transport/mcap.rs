@@ -28,6 +28,7 @@ use crate::msgs::{
     Time,
 };
 use crate::node::{Input, Sink, SinkError, Status, unless_failed};
+use crate::sim::params::EffectRate;
 use crate::sim::{SceneParams, World};
 use crate::transport::bag::{self, BagInfo, BagTopic};
 
@@ -662,6 +663,8 @@ pub fn input_to_text(input: &Input) -> String {
         Input::Reset => "reset".into(),
         Input::SetIterations(n) => format!("iterations {n}"),
         Input::SetPublishRate(hz) => format!("points_rate {hz}"),
+        Input::SetEffects(EffectRate::Substep) => "effects substep".into(),
+        Input::SetEffects(EffectRate::Step) => "effects step".into(),
     }
 }
 
@@ -775,6 +778,14 @@ pub fn input_from_text(line: &str) -> Result<Input, InputTextError> {
         Some("points_rate") => {
             n(2)?;
             Input::SetPublishRate(w[1].parse().map_err(bad_float)?)
+        }
+        Some("effects") => {
+            n(2)?;
+            match w[1] {
+                "substep" => Input::SetEffects(EffectRate::Substep),
+                "step" => Input::SetEffects(EffectRate::Step),
+                _ => return Err(InputTextError::Unknown { line: line.into() }),
+            }
         }
         _ => return Err(InputTextError::Unknown { line: line.into() }),
     })
@@ -1616,11 +1627,15 @@ mod tests {
             Input::Reset,
             Input::SetIterations(7),
             Input::SetPublishRate(12.5),
+            Input::SetEffects(EffectRate::Step),
+            Input::SetEffects(EffectRate::Substep),
         ];
         for i in all {
             assert_eq!(input_from_text(&input_to_text(&i)), Ok(i));
         }
         assert!(input_from_text("manual 1").is_err());
         assert!(input_from_text("bogus").is_err());
+        assert!(input_from_text("effects often").is_err());
+        assert!(input_from_text("effects").is_err());
     }
 }
