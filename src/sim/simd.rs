@@ -2,7 +2,8 @@
 //! (16 neighbours a lane group) side by side: the density/λ sums and the position
 //! correction, the curl (with XSPH fused) and the confinement gradient, XSPH alone, and
 //! the neighbour scan. The AVX-512 lane loops (the crate's only `unsafe` in `sim`) are in
-//! [`avx512`]; each is called through a safe function that takes the [`Avx512`] proof.
+//! [`avx512`]; the passes call them through the [`Sums`] impl of the [`Avx512`] proof
+//! (the scan through [`Stage`]), which is safe.
 //!
 //! The step is bound by instruction latency (gathers, exact square roots and divisions),
 //! which the portable lane loops do not hide. Which path runs is decided once per world
@@ -147,45 +148,6 @@ pub fn correction_sum<const TENSILE: bool>(
         }
     }
     Vec3A::new(px, py, pz)
-}
-
-/// [`avx512::lambda_sums`], made safe: `cpu` proves the CPU has AVX-512F (neighbour
-/// indices are checked in the lanes).
-#[cfg(target_arch = "x86_64")]
-#[inline]
-pub fn lambda_sums_avx512(
-    cpu: Avx512,
-    pos: &[Vec3A],
-    i: usize,
-    nbrs: &[u32],
-    h: f32,
-    h2: f32,
-) -> LambdaSums {
-    let _ = cpu;
-    // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F.
-    unsafe { avx512::lambda_sums(pos, i, nbrs, h, h2) }
-}
-
-/// [`avx512::correction_sum`], made safe as [`lambda_sums_avx512`] is; `lambda` must be
-/// as long as `pos` (checked here).
-#[cfg(target_arch = "x86_64")]
-#[inline]
-pub fn correction_sum_avx512<const TENSILE: bool>(
-    cpu: Avx512,
-    pos: &[Vec3A],
-    lambda: &[f32],
-    i: usize,
-    nbrs: &[u32],
-    c: &Correction,
-) -> Vec3A {
-    let _ = cpu;
-    assert!(
-        lambda.len() >= pos.len(),
-        "fewer multipliers than particles"
-    );
-    // SAFETY: as in `lambda_sums_avx512`; `λ_j` is gathered only at indices the lanes
-    // checked against `pos.len() ≤ lambda.len()`.
-    unsafe { avx512::correction_sum::<TENSILE>(pos, lambda, i, nbrs, c) }
 }
 
 /// `W(r)/W(Δq)`, floored so that its 4th power stays out of the subnormal range near
@@ -339,6 +301,18 @@ pub(crate) struct Portable;
 /// world's [`Path`] is matched once, before the pass, so its per-particle loop calls one
 /// version directly ([`Portable`], or [`Avx512`] whose proof makes the lane loops safe).
 pub(crate) trait Sums: Copy + Send + Sync {
+    /// [`lambda_sums`].
+    fn lambda(self, pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> LambdaSums;
+    /// [`correction_sum`] (the AVX-512 lanes take `s_corr`'s exponent 4 only).
+    fn correction<const TENSILE: bool>(
+        self,
+        pos: &[Vec3A],
+        lambda: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        c: &Correction,
+        n: u32,
+    ) -> Vec3A;
     /// [`curl_sum`].
     fn curl<const XSPH: bool>(
         self,
@@ -372,6 +346,22 @@ pub(crate) trait Sums: Copy + Send + Sync {
 }
 
 impl Sums for Portable {
+    #[inline(always)]
+    fn lambda(self, pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> LambdaSums {
+        lambda_sums(pos, i, nbrs, h, h2)
+    }
+    #[inline(always)]
+    fn correction<const TENSILE: bool>(
+        self,
+        pos: &[Vec3A],
+        lambda: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        c: &Correction,
+        n: u32,
+    ) -> Vec3A {
+        correction_sum::<TENSILE>(pos, lambda, i, nbrs, c, n)
+    }
     #[inline(always)]
     fn curl<const XSPH: bool>(
         self,
@@ -412,6 +402,34 @@ impl Sums for Portable {
 
 #[cfg(target_arch = "x86_64")]
 impl Sums for Avx512 {
+    #[inline]
+    fn lambda(self, pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> LambdaSums {
+        // SAFETY: `self` exists only where `Path::detect` found AVX-512F (the neighbour
+        // indices are checked in the lanes).
+        unsafe { avx512::lambda_sums(pos, i, nbrs, h, h2) }
+    }
+    #[inline]
+    fn correction<const TENSILE: bool>(
+        self,
+        pos: &[Vec3A],
+        lambda: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        c: &Correction,
+        n: u32,
+    ) -> Vec3A {
+        assert!(
+            !TENSILE || n == 4,
+            "the lanes take s_corr's exponent 4 only"
+        );
+        assert!(
+            lambda.len() >= pos.len(),
+            "fewer multipliers than particles"
+        );
+        // SAFETY: as in `lambda`; `λ_j` is gathered only at indices the lanes checked
+        // against `pos.len() ≤ lambda.len()`.
+        unsafe { avx512::correction_sum::<TENSILE>(pos, lambda, i, nbrs, c) }
+    }
     #[inline]
     fn curl<const XSPH: bool>(
         self,
@@ -704,7 +722,7 @@ pub(crate) mod avx512 {
     /// [`super::lambda_sums`], 16 lanes at a time.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F ([`super::lambda_sums_avx512`] has the proof).
+    /// The CPU must support AVX-512F (the [`super::Avx512`] proof).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn lambda_sums(
         pos: &[Vec3A],
@@ -736,7 +754,7 @@ pub(crate) mod avx512 {
     ///
     /// # Safety
     /// The CPU must support AVX-512F, and `lambda` must be at least as long as `pos`
-    /// ([`super::correction_sum_avx512`] checks both).
+    /// ([`super::Sums::correction`] for [`super::Avx512`] checks both).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn correction_sum<const TENSILE: bool>(
         pos: &[Vec3A],

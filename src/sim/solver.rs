@@ -368,6 +368,15 @@ impl World {
     /// 1, 0)`, so a free surface is at its fixed point; `ε` is `solver.relaxation` times
     /// the rest lattice's `Σ|∇C|²`, so it means the same at every spacing.
     fn compute_lambda(&mut self) {
+        match self.derived.path {
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512(cpu) => self.lambda_pass(cpu),
+            _ => self.lambda_pass(simd::Portable),
+        }
+    }
+
+    /// [`World::compute_lambda`] with the sums of one path.
+    fn lambda_pass<S: Sums>(&mut self, sums: S) {
         let d = self.derived;
         let k = d.kernels;
         let rho0 = self.params.fluid.rest_density;
@@ -375,88 +384,63 @@ impl World {
         // The kernels' constants are factored out of the sums (see `LambdaSums`).
         let grad_scale = d.volume * k.spiky_grad_coefficient();
         let walls = d.walls;
-        let finish = |x: Vec3A,
-                      sums: simd::LambdaSums,
-                      lambda: &mut f32,
-                      density: &mut f32,
-                      wall_grad: &mut Vec3A| {
-            let mut rho = d.fluid_density(sums.w);
-            let mut grad_i = grad_scale * sums.grad;
-            *wall_grad = Vec3A::ZERO;
-            if walls.near(x) {
-                let wall = walls.sample(x);
-                rho += rho0 * wall.density;
-                grad_i += wall.grad;
-                *wall_grad = wall.grad;
-            }
-            let c = (rho / rho0 - 1.0).max(0.0);
-            let grad2 = grad_scale * grad_scale * sums.grad2 + grad_i.length_squared();
-            *lambda = -c / (grad2 + eps);
-            *density = rho;
-        };
         let s = &mut self.scratch;
         let pred = &s.pred;
-        let outputs = s
-            .lambda
+        s.lambda
             .par_chunks_mut(BLOCK)
             .zip(s.density.par_chunks_mut(BLOCK))
             .zip(s.wall_grad.par_chunks_mut(BLOCK))
             .zip(self.grid.blocks().par_iter())
-            .enumerate();
-        // The path is matched once; each arm's per-particle loop calls its sum directly.
-        match d.path {
-            #[cfg(target_arch = "x86_64")]
-            Path::Avx512(cpu) => {
-                outputs.for_each(|(b, (((lambda, density), wall_grad), block))| {
-                    for (n, ((lambda, density), wall_grad)) in
-                        lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
-                    {
-                        let i = b * BLOCK + n;
-                        let sums = simd::lambda_sums_avx512(cpu, pred, i, block.of(n), k.h, k.h2);
-                        finish(pred[i], sums, lambda, density, wall_grad);
-                    }
-                })
-            }
-            _ => outputs.for_each(|(b, (((lambda, density), wall_grad), block))| {
+            .enumerate()
+            .for_each(|(b, (((lambda, density), wall_grad), block))| {
                 for (n, ((lambda, density), wall_grad)) in
                     lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
                 {
                     let i = b * BLOCK + n;
-                    let sums = simd::lambda_sums(pred, i, block.of(n), k.h, k.h2);
-                    finish(pred[i], sums, lambda, density, wall_grad);
+                    let x = pred[i];
+                    let sums = sums.lambda(pred, i, block.of(n), k.h, k.h2);
+                    let mut rho = d.fluid_density(sums.w);
+                    let mut grad_i = grad_scale * sums.grad;
+                    *wall_grad = Vec3A::ZERO;
+                    if walls.near(x) {
+                        let wall = walls.sample(x);
+                        rho += rho0 * wall.density;
+                        grad_i += wall.grad;
+                        *wall_grad = wall.grad;
+                    }
+                    let c = (rho / rho0 - 1.0).max(0.0);
+                    let grad2 = grad_scale * grad_scale * sums.grad2 + grad_i.length_squared();
+                    *lambda = -c / (grad2 + eps);
+                    *density = rho;
                 }
-            }),
-        }
+            });
     }
 
     /// `Δp_i = (m/ρ0) Σ_j (λ_i + λ_j + s_corr) ∇W_spiky + λ_i ψ ∇B(x_i)` (the walls push
     /// with the particle's own multiplier: they have no constraint of their own), stopped
     /// at the walls.
     fn apply_corrections<const TENSILE: bool>(&mut self, step: f32) {
+        match self.correction_lanes() {
+            #[cfg(target_arch = "x86_64")]
+            Some(cpu) => self.correction_pass::<TENSILE, _>(cpu, step),
+            _ => self.correction_pass::<TENSILE, _>(simd::Portable, step),
+        }
+    }
+
+    /// [`World::apply_corrections`] with the sums of one path.
+    fn correction_pass<const TENSILE: bool, S: Sums>(&mut self, sums: S, step: f32) {
         let d = self.derived;
         let corr = self.correction();
         let n = self.params.tensile.n;
-        let lanes = self.correction_lanes();
         let scale = step * d.volume * d.kernels.spiky_grad_coefficient();
-        let blocks = self.grid.blocks();
         let s = &mut self.scratch;
         let (pred, lambda, wall_grad) = (&s.pred, &s.lambda, &s.wall_grad);
-        let moved = |i: usize, dp: Vec3A| {
-            d.basin
-                .clamp(pred[i] + scale * dp + step * lambda[i] * wall_grad[i])
-        };
-        // The path is matched once; each arm's per-particle loop calls its sum directly.
-        match lanes {
-            #[cfg(target_arch = "x86_64")]
-            Some(cpu) => per_particle(blocks, &mut s.pred_next, |i, nbrs, out| {
-                let dp = simd::correction_sum_avx512::<TENSILE>(cpu, pred, lambda, i, nbrs, &corr);
-                *out = moved(i, dp);
-            }),
-            _ => per_particle(blocks, &mut s.pred_next, |i, nbrs, out| {
-                let dp = simd::correction_sum::<TENSILE>(pred, lambda, i, nbrs, &corr, n);
-                *out = moved(i, dp);
-            }),
-        }
+        per_particle(self.grid.blocks(), &mut s.pred_next, |i, nbrs, out| {
+            let dp = sums.correction::<TENSILE>(pred, lambda, i, nbrs, &corr, n);
+            *out = d
+                .basin
+                .clamp(pred[i] + scale * dp + step * lambda[i] * wall_grad[i]);
+        });
         std::mem::swap(&mut s.pred, &mut s.pred_next);
     }
 
