@@ -5,8 +5,11 @@
 //! [`avx512`]; the passes call them through the [`Sums`] impl of the [`Avx512`] proof
 //! (the scan through [`Stage`]), which is safe.
 //!
-//! The step is bound by instruction latency (gathers, exact square roots and divisions),
-//! which the portable lane loops do not hide. Which path runs is decided once per world
+//! The lane loops are bound by throughput, not latency: two particles' chunks
+//! interleaved, and an estimated reciprocal square root (one Newton step) in place of the
+//! exact root and division, were each no faster (measured 2026-12-17); the gathers and
+//! the half-empty last chunk of each list are what they spend. The portable loops, which
+//! the compiler does not vectorise across neighbours, take about twice as long. Which path runs is decided once per world
 //! from the CPU ([`Path::detect`]); each path is deterministic on its own (same machine,
 //! any thread count), and the two agree to rounding, not bit for bit: the lane sums add
 //! in another order.
@@ -617,15 +620,44 @@ pub(crate) mod avx512 {
         (room & _mm512_cmplt_epu32_mask(idx, bound), idx)
     }
 
-    /// Sums each of three accumulators across its lanes (a fixed order: deterministic).
+    /// Sums each of four accumulators across its lanes, all four at once: two folds of
+    /// 128-bit quarters across the pairs, then two within each quarter: 14 shuffles and
+    /// adds where four separate reductions take 32 (a fixed order: deterministic).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub fn reduce4(a: __m512, b: __m512, c: __m512, d: __m512) -> [f32; 4] {
+        // [a0+a2, a1+a3, b0+b2, b1+b3] in quarters, and the same for c and d.
+        let ab = _mm512_add_ps(
+            _mm512_shuffle_f32x4::<0b01_00_01_00>(a, b),
+            _mm512_shuffle_f32x4::<0b11_10_11_10>(a, b),
+        );
+        let cd = _mm512_add_ps(
+            _mm512_shuffle_f32x4::<0b01_00_01_00>(c, d),
+            _mm512_shuffle_f32x4::<0b11_10_11_10>(c, d),
+        );
+        // One quarter each: [a, b, c, d], four partial sums in each.
+        let q = _mm512_add_ps(
+            _mm512_shuffle_f32x4::<0b10_00_10_00>(ab, cd),
+            _mm512_shuffle_f32x4::<0b11_01_11_01>(ab, cd),
+        );
+        let q = _mm512_add_ps(q, _mm512_permute_ps::<0b01_00_11_10>(q));
+        let q = _mm512_add_ps(q, _mm512_permute_ps::<0b10_11_00_01>(q));
+        let lanes = _mm512_castps512_ps128(_mm512_permutexvar_ps(
+            _mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+            q,
+        ));
+        let mut out = [0.0f32; 4];
+        // SAFETY: `out` holds four f32.
+        unsafe { _mm_storeu_ps(out.as_mut_ptr(), lanes) };
+        out
+    }
+
+    /// Sums each of three accumulators across its lanes ([`reduce4`]).
     #[inline]
     #[target_feature(enable = "avx512f")]
     pub fn reduce3(x: __m512, y: __m512, z: __m512) -> Vec3A {
-        Vec3A::new(
-            _mm512_reduce_add_ps(x),
-            _mm512_reduce_add_ps(y),
-            _mm512_reduce_add_ps(z),
-        )
+        let [x, y, z, _] = reduce4(x, y, z, _mm512_setzero_ps());
+        Vec3A::new(x, y, z)
     }
 
     /// `x_i − x_j` for 16 neighbours, and `r²`.
@@ -743,9 +775,10 @@ pub(crate) mod avx512 {
             gz = _mm512_fmadd_ps(f, d.z, gz);
             g2 = _mm512_fmadd_ps(hr2, hr2, g2);
         }
+        let [gx, gy, gz, w] = reduce4(gx, gy, gz, w);
         LambdaSums {
-            w: _mm512_reduce_add_ps(w),
-            grad: reduce3(gx, gy, gz),
+            w,
+            grad: Vec3A::new(gx, gy, gz),
             grad2: _mm512_reduce_add_ps(g2),
         }
     }
@@ -845,14 +878,19 @@ pub(crate) mod avx512 {
                 az = _mm512_fmadd_ps(w, uz, az);
             }
         }
-        CurlSums {
-            omega: reduce3(ox, oy, oz),
-            dv: if XSPH {
-                reduce3(ax, ay, az)
-            } else {
-                Vec3A::ZERO
-            },
-            w: if XSPH { _mm512_reduce_add_ps(ws) } else { 0.0 },
+        if XSPH {
+            let [dx, dy, dz, w] = reduce4(ax, ay, az, ws);
+            CurlSums {
+                omega: reduce3(ox, oy, oz),
+                dv: Vec3A::new(dx, dy, dz),
+                w,
+            }
+        } else {
+            CurlSums {
+                omega: reduce3(ox, oy, oz),
+                dv: Vec3A::ZERO,
+                w: 0.0,
+            }
         }
     }
 
@@ -920,7 +958,8 @@ pub(crate) mod avx512 {
             ay = _mm512_fmadd_ps(w, _mm512_sub_ps(vy, viy), ay);
             az = _mm512_fmadd_ps(w, _mm512_sub_ps(vz, viz), az);
         }
-        (reduce3(ax, ay, az), _mm512_reduce_add_ps(ws))
+        let [ax, ay, az, w] = reduce4(ax, ay, az, ws);
+        (Vec3A::new(ax, ay, az), w)
     }
 
     /// Appends to `out` every staged candidate (but `i`) within `√h2` of `xi`, in order:
@@ -966,6 +1005,105 @@ pub(crate) mod avx512 {
                 out.set_len(len + keep.count_ones() as usize);
             }
             k += super::Stage::LANES;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Particle 0 at the origin and `n` neighbours scattered within 1.2 `h` (some outside
+    /// the kernel), one on particle 0's own point, with velocities, multipliers and
+    /// vorticity magnitudes; a small deterministic generator stands in for a seed.
+    fn neighbourhood(n: usize, h: f32) -> (Vec<Vec3A>, Vec<Vec3A>, Vec<f32>, Vec<f32>) {
+        let mut state = 0x9E37_79B9u32;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32 * 2.0 - 1.0
+        };
+        let mut pos = vec![Vec3A::ZERO];
+        let mut vel = vec![Vec3A::new(0.1, -0.2, 0.3)];
+        for k in 0..n {
+            let p = if k == 3 {
+                Vec3A::ZERO
+            } else {
+                0.7 * h * Vec3A::new(next(), next(), next())
+            };
+            pos.push(p);
+            vel.push(Vec3A::new(next(), next(), next()));
+        }
+        let lambda = (0..=n).map(|_| -next().abs()).collect();
+        let omega = (0..=n).map(|_| next().abs()).collect();
+        (pos, vel, lambda, omega)
+    }
+
+    fn close(a: f32, b: f32, scale: f32) -> bool {
+        (a - b).abs() <= 1e-5 * scale.max(1e-12)
+    }
+
+    fn close3(a: Vec3A, b: Vec3A, scale: f32) -> bool {
+        (0..3).all(|k| close(a[k], b[k], scale))
+    }
+
+    /// Every lane sum gives the portable loop's answer, to rounding, at each count around
+    /// the 16-lane boundaries (an empty list, a partial chunk, exact chunks, a tail).
+    fn agree_with_portable(lanes: impl Sums) {
+        let (h, h2) = (0.2f32, 0.04f32);
+        let c = Correction {
+            h,
+            h2,
+            k: 0.1,
+            inv_q_dq: 1.0 / (h2 - 0.0016).powi(3),
+            t_rest: 0.01,
+        };
+        for n in [0, 1, 3, 4, 15, 16, 17, 31, 32, 33, 47, 48, 49] {
+            let (pos, vel, lambda, omega) = neighbourhood(n, h);
+            let nbrs: Vec<u32> = (1..=n as u32).collect();
+            let (p, l) = (
+                lambda_sums(&pos, 0, &nbrs, h, h2),
+                lanes.lambda(&pos, 0, &nbrs, h, h2),
+            );
+            let scale = h * h * h * (n as f32 + 1.0);
+            assert!(close(p.w, l.w, scale), "{n}: w {p:?} vs {l:?}");
+            assert!(close3(p.grad, l.grad, scale), "{n}: grad {p:?} vs {l:?}");
+            assert!(close(p.grad2, l.grad2, scale * h), "{n}: grad2 {p:?} vs {l:?}");
+            let (p, l) = (
+                correction_sum::<true>(&pos, &lambda, 0, &nbrs, &c, 4),
+                lanes.correction::<true>(&pos, &lambda, 0, &nbrs, &c, 4),
+            );
+            assert!(close3(p, l, 2.0 * scale), "{n}: correction {p} vs {l}");
+            let (p, l) = (
+                curl_sum::<true>(&pos, &vel, 0, &nbrs, h, h2),
+                lanes.curl::<true>(&pos, &vel, 0, &nbrs, h, h2),
+            );
+            assert!(close3(p.omega, l.omega, 2.0 * scale), "{n}: curl {p:?} vs {l:?}");
+            assert!(close3(p.dv, l.dv, 2.0 * scale * h2), "{n}: xsph {p:?} vs {l:?}");
+            assert!(close(p.w, l.w, scale), "{n}: density {p:?} vs {l:?}");
+            let (p, l) = (
+                eta_sum(&pos, &omega, 0, &nbrs, h, h2),
+                lanes.eta(&pos, &omega, 0, &nbrs, h, h2),
+            );
+            assert!(close3(p, l, scale), "{n}: eta {p} vs {l}");
+            let (p, l) = (
+                xsph_sum(&pos, &vel, 0, &nbrs, h, h2),
+                lanes.xsph(&pos, &vel, 0, &nbrs, h, h2),
+            );
+            assert!(close3(p.0, l.0, 2.0 * scale * h2), "{n}: xsph {p:?} vs {l:?}");
+            assert!(close(p.1, l.1, scale), "{n}: xsph density {p:?} vs {l:?}");
+        }
+    }
+
+    #[test]
+    fn the_lanes_sum_what_the_portable_loops_sum_at_every_chunk_boundary() {
+        // Where this CPU has no AVX-512 the detected path is the portable one, and the
+        // test checks the harness against itself; the CI machines have AVX-512.
+        match Path::detect() {
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512(cpu) => agree_with_portable(cpu),
+            _ => agree_with_portable(Portable),
         }
     }
 }
