@@ -91,6 +91,9 @@ pub struct Grid {
     /// `perm[k]` = input index of the `k`-th particle in cell order.
     perm: Vec<u32>,
     blocks: Vec<NeighbourBlock>,
+    /// The sorted positions' x, y and z as three arrays (the AVX-512 scan's source):
+    /// staging a cell's candidates from them is three slice copies a run.
+    columns: simd::Columns,
     /// Particle counts per cube of 2 × 2 × 2 cells (scratch of `filled_volume`).
     cubes: Vec<u32>,
 }
@@ -114,6 +117,7 @@ impl Grid {
             cell_start: vec![0; cells + 1],
             perm: Vec::new(),
             blocks: Vec::new(),
+            columns: simd::Columns::default(),
             cubes: Vec::new(),
         }
     }
@@ -175,6 +179,9 @@ impl Grid {
         let nblocks = n.div_ceil(BLOCK);
         self.blocks.resize_with(nblocks, NeighbourBlock::default);
         let mut blocks = std::mem::take(&mut self.blocks);
+        if matches!(path, Path::Avx512(_)) {
+            self.columns.fill(sorted);
+        }
         let this = &*self;
         blocks.par_iter_mut().enumerate().for_each(|(b, block)| {
             let lo = b * BLOCK;
@@ -187,15 +194,13 @@ impl Grid {
                 #[cfg(target_arch = "x86_64")]
                 Path::Avx512(cpu) => {
                     let mut staged = None;
-                    for i in lo..hi {
+                    for (i, &xi) in (lo..hi).zip(&sorted[lo..hi]) {
                         let key = this.sorted_keys[i];
                         if staged != Some(key) {
-                            block.stage.fill(sorted, &this.stencil_runs(i));
+                            block.stage.fill(&this.columns, &this.stencil_runs(i));
                             staged = Some(key);
                         }
-                        block
-                            .stage
-                            .scan(cpu, sorted[i], i, this.h2, &mut block.list);
+                        block.stage.scan(cpu, xi, i, this.h2, &mut block.list);
                         block.start.push(block.list.len() as u32);
                     }
                 }
@@ -266,6 +271,7 @@ impl Grid {
             + u(&self.cell_start)
             + u(&self.perm)
             + u(&self.cubes)
+            + self.columns.buffer_bytes()
             + self
                 .blocks
                 .iter()

@@ -485,7 +485,10 @@ impl Sums for Avx512 {
 ///
 /// Every particle of a cell scans the same candidates (about 8 particles a cell at the
 /// scenes' `h = 2·spacing`), so staging them once lets the vector scan load 16 positions
-/// a time instead of gathering them, and runs the 9 runs as one padded sequence.
+/// a time instead of gathering them, and runs the 9 runs as one padded sequence. The
+/// stage copies them from the [`Columns`], three slice copies a run: transposing the
+/// `Vec3A`s here instead, 27 times a particle a build, was 6.6 % of the default
+/// fountain's step.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Stage {
     x: Vec<f32>,
@@ -505,16 +508,16 @@ impl Stage {
     /// distance is infinite, so no scan ever keeps one.
     const LANES: usize = 16;
 
-    pub(crate) fn fill(&mut self, sorted: &[Vec3A], runs: &[(u32, u32); 9]) {
+    pub(crate) fn fill(&mut self, columns: &Columns, runs: &[(u32, u32); 9]) {
         self.x.clear();
         self.y.clear();
         self.z.clear();
         self.idx.clear();
         for &(start, end) in runs {
-            let run = &sorted[start as usize..end as usize];
-            self.x.extend(run.iter().map(|p| p.x));
-            self.y.extend(run.iter().map(|p| p.y));
-            self.z.extend(run.iter().map(|p| p.z));
+            let run = start as usize..end as usize;
+            self.x.extend_from_slice(&columns.x[run.clone()]);
+            self.y.extend_from_slice(&columns.y[run.clone()]);
+            self.z.extend_from_slice(&columns.z[run]);
             self.idx.extend(start..end);
         }
         let padded = self.idx.len().next_multiple_of(Self::LANES);
@@ -522,6 +525,34 @@ impl Stage {
         self.y.resize(padded, f32::INFINITY);
         self.z.resize(padded, f32::INFINITY);
         self.idx.resize(padded, u32::MAX);
+    }
+}
+
+/// Positions as a struct of arrays: the cell-ordered positions' x, y and z, written once
+/// a neighbour build, from which [`Stage::fill`] copies a cell's candidates a run at a
+/// time (each particle is a candidate of 27 cells).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Columns {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+}
+
+impl Columns {
+    /// Transposes `sorted`.
+    pub(crate) fn fill(&mut self, sorted: &[Vec3A]) {
+        for (axis, column) in [&mut self.x, &mut self.y, &mut self.z]
+            .into_iter()
+            .enumerate()
+        {
+            column.clear();
+            column.extend(sorted.iter().map(|p| p[axis]));
+        }
+    }
+
+    /// Bytes the columns hold.
+    pub(crate) fn buffer_bytes(&self) -> usize {
+        4 * (self.x.capacity() + self.y.capacity() + self.z.capacity())
     }
 }
 
@@ -1069,7 +1100,10 @@ mod tests {
             let scale = h * h * h * (n as f32 + 1.0);
             assert!(close(p.w, l.w, scale), "{n}: w {p:?} vs {l:?}");
             assert!(close3(p.grad, l.grad, scale), "{n}: grad {p:?} vs {l:?}");
-            assert!(close(p.grad2, l.grad2, scale * h), "{n}: grad2 {p:?} vs {l:?}");
+            assert!(
+                close(p.grad2, l.grad2, scale * h),
+                "{n}: grad2 {p:?} vs {l:?}"
+            );
             let (p, l) = (
                 correction_sum::<true>(&pos, &lambda, 0, &nbrs, &c, 4),
                 lanes.correction::<true>(&pos, &lambda, 0, &nbrs, &c, 4),
@@ -1079,8 +1113,14 @@ mod tests {
                 curl_sum::<true>(&pos, &vel, 0, &nbrs, h, h2),
                 lanes.curl::<true>(&pos, &vel, 0, &nbrs, h, h2),
             );
-            assert!(close3(p.omega, l.omega, 2.0 * scale), "{n}: curl {p:?} vs {l:?}");
-            assert!(close3(p.dv, l.dv, 2.0 * scale * h2), "{n}: xsph {p:?} vs {l:?}");
+            assert!(
+                close3(p.omega, l.omega, 2.0 * scale),
+                "{n}: curl {p:?} vs {l:?}"
+            );
+            assert!(
+                close3(p.dv, l.dv, 2.0 * scale * h2),
+                "{n}: xsph {p:?} vs {l:?}"
+            );
             assert!(close(p.w, l.w, scale), "{n}: density {p:?} vs {l:?}");
             let (p, l) = (
                 eta_sum(&pos, &omega, 0, &nbrs, h, h2),
@@ -1091,7 +1131,10 @@ mod tests {
                 xsph_sum(&pos, &vel, 0, &nbrs, h, h2),
                 lanes.xsph(&pos, &vel, 0, &nbrs, h, h2),
             );
-            assert!(close3(p.0, l.0, 2.0 * scale * h2), "{n}: xsph {p:?} vs {l:?}");
+            assert!(
+                close3(p.0, l.0, 2.0 * scale * h2),
+                "{n}: xsph {p:?} vs {l:?}"
+            );
             assert!(close(p.1, l.1, scale), "{n}: xsph density {p:?} vs {l:?}");
         }
     }
