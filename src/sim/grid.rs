@@ -183,36 +183,40 @@ impl Grid {
             self.columns.fill(sorted);
         }
         let this = &*self;
-        blocks.par_iter_mut().enumerate().for_each(|(b, block)| {
-            let lo = b * BLOCK;
-            let hi = (lo + BLOCK).min(n);
-            block.start.clear();
-            block.list.clear();
-            block.start.push(0);
-            // The path is matched once per block; each arm's loop calls its scan directly.
-            match path {
-                #[cfg(target_arch = "x86_64")]
-                Path::Avx512(cpu) => {
-                    let mut staged = None;
-                    for (i, &xi) in (lo..hi).zip(&sorted[lo..hi]) {
-                        let key = this.sorted_keys[i];
-                        if staged != Some(key) {
-                            block.stage.fill(&this.columns, &this.stencil_runs(i));
-                            staged = Some(key);
+        blocks
+            .par_iter_mut()
+            .enumerate()
+            .with_max_len(1)
+            .for_each(|(b, block)| {
+                let lo = b * BLOCK;
+                let hi = (lo + BLOCK).min(n);
+                block.start.clear();
+                block.list.clear();
+                block.start.push(0);
+                // The path is matched once per block; each arm's loop calls its scan directly.
+                match path {
+                    #[cfg(target_arch = "x86_64")]
+                    Path::Avx512(cpu) => {
+                        let mut staged = None;
+                        for (i, &xi) in (lo..hi).zip(&sorted[lo..hi]) {
+                            let key = this.sorted_keys[i];
+                            if staged != Some(key) {
+                                block.stage.fill(&this.columns, &this.stencil_runs(i));
+                                staged = Some(key);
+                            }
+                            block.stage.scan(cpu, xi, i, this.h2, &mut block.list);
+                            block.start.push(block.list.len() as u32);
                         }
-                        block.stage.scan(cpu, xi, i, this.h2, &mut block.list);
-                        block.start.push(block.list.len() as u32);
+                    }
+                    _ => {
+                        for i in lo..hi {
+                            let runs = this.stencil_runs(i);
+                            simd::scan_runs(sorted, &runs, i, this.h2, &mut block.list);
+                            block.start.push(block.list.len() as u32);
+                        }
                     }
                 }
-                _ => {
-                    for i in lo..hi {
-                        let runs = this.stencil_runs(i);
-                        simd::scan_runs(sorted, &runs, i, this.h2, &mut block.list);
-                        block.start.push(block.list.len() as u32);
-                    }
-                }
-            }
-        });
+            });
         self.blocks = blocks;
     }
 

@@ -14,21 +14,39 @@ use super::simd::Sums;
 use super::simd::{self, Path};
 use super::{StageTimes, StepDiagnostics, World, vorticity};
 
-/// Runs `f(i, neighbours of i, &mut out[i])` for every particle, in parallel over the
-/// neighbour blocks.
+/// Particles per parallel work item of the passes over the neighbour lists: a quarter
+/// of a [`BLOCK`], so that two threads share a pass to within an eighth of a block
+/// (whole blocks left one thread idle at the end of a pass). Each item lies in one block.
+const TASK: usize = BLOCK / 4;
+
+/// Runs `f(item's first particle, its block, the first particle's index in the block)`
+/// for every [`TASK`]-sized item of `out`, in parallel, one item per task.
+fn per_task<T: Send>(
+    blocks: &[NeighbourBlock],
+    out: impl IndexedParallelIterator<Item = T>,
+    f: impl Fn(usize, &NeighbourBlock, usize, T) + Sync,
+) {
+    out.enumerate().with_max_len(1).for_each(|(t, chunk)| {
+        let first = t * TASK;
+        f(first, &blocks[first / BLOCK], first % BLOCK, chunk);
+    });
+}
+
+/// Runs `f(i, neighbours of i, &mut out[i])` for every particle, in parallel.
 pub(super) fn per_particle<T: Send>(
     blocks: &[NeighbourBlock],
     out: &mut [T],
     f: impl Fn(usize, &[u32], &mut T) + Sync,
 ) {
-    out.par_chunks_mut(BLOCK)
-        .zip(blocks.par_iter())
-        .enumerate()
-        .for_each(|(b, (chunk, block))| {
+    per_task(
+        blocks,
+        out.par_chunks_mut(TASK),
+        |first, block, at, chunk| {
             for (k, o) in chunk.iter_mut().enumerate() {
-                f(b * BLOCK + k, block.of(k), o);
+                f(first + k, block.of(at + k), o);
             }
-        });
+        },
+    );
 }
 
 /// [`per_particle`] with two outputs per particle.
@@ -38,15 +56,12 @@ pub(super) fn per_particle2<T: Send, U: Send>(
     out2: &mut [U],
     f: impl Fn(usize, &[u32], &mut T, &mut U) + Sync,
 ) {
-    out.par_chunks_mut(BLOCK)
-        .zip(out2.par_chunks_mut(BLOCK))
-        .zip(blocks.par_iter())
-        .enumerate()
-        .for_each(|(b, ((chunk, chunk2), block))| {
-            for (k, (o, o2)) in chunk.iter_mut().zip(chunk2.iter_mut()).enumerate() {
-                f(b * BLOCK + k, block.of(k), o, o2);
-            }
-        });
+    let items = out.par_chunks_mut(TASK).zip(out2.par_chunks_mut(TASK));
+    per_task(blocks, items, |first, block, at, (chunk, chunk2)| {
+        for (k, (o, o2)) in chunk.iter_mut().zip(chunk2.iter_mut()).enumerate() {
+            f(first + k, block.of(at + k), o, o2);
+        }
+    });
 }
 
 /// How a step will be cut into substeps: a pure function of the state before it.
@@ -386,19 +401,21 @@ impl World {
         let walls = d.walls;
         let s = &mut self.scratch;
         let pred = &s.pred;
-        s.lambda
-            .par_chunks_mut(BLOCK)
-            .zip(s.density.par_chunks_mut(BLOCK))
-            .zip(s.wall_grad.par_chunks_mut(BLOCK))
-            .zip(self.grid.blocks().par_iter())
-            .enumerate()
-            .for_each(|(b, (((lambda, density), wall_grad), block))| {
+        let items = s
+            .lambda
+            .par_chunks_mut(TASK)
+            .zip(s.density.par_chunks_mut(TASK))
+            .zip(s.wall_grad.par_chunks_mut(TASK));
+        per_task(
+            self.grid.blocks(),
+            items,
+            |first, block, at, ((lambda, density), wall_grad)| {
                 for (n, ((lambda, density), wall_grad)) in
                     lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
                 {
-                    let i = b * BLOCK + n;
+                    let i = first + n;
                     let x = pred[i];
-                    let sums = sums.lambda(pred, i, block.of(n), k.h, k.h2);
+                    let sums = sums.lambda(pred, i, block.of(at + n), k.h, k.h2);
                     let mut rho = d.fluid_density(sums.w);
                     let mut grad_i = grad_scale * sums.grad;
                     *wall_grad = Vec3A::ZERO;
@@ -413,7 +430,8 @@ impl World {
                     *lambda = -c / (grad2 + eps);
                     *density = rho;
                 }
-            });
+            },
+        );
     }
 
     /// `Δp_i = (m/ρ0) Σ_j (λ_i + λ_j + s_corr) ∇W_spiky + λ_i ψ ∇B(x_i)` (the walls push
@@ -498,19 +516,21 @@ impl World {
         let s = &mut self.scratch;
         let blocks = self.grid.blocks();
         let (pred, vel) = (&s.pred, &self.particles.vel);
-        s.omega
-            .par_chunks_mut(BLOCK)
-            .zip(s.omega_len.par_chunks_mut(BLOCK))
+        let items = s
+            .omega
+            .par_chunks_mut(TASK)
+            .zip(s.omega_len.par_chunks_mut(TASK))
             .zip(
                 s.xsph
-                    .par_chunks_mut(BLOCK)
-                    .zip(s.density.par_chunks_mut(BLOCK)),
-            )
-            .zip(blocks.par_iter())
-            .enumerate()
-            .for_each(|(b, (((omega, len), (dv, rho)), block))| {
+                    .par_chunks_mut(TASK)
+                    .zip(s.density.par_chunks_mut(TASK)),
+            );
+        per_task(
+            blocks,
+            items,
+            |first, block, at, ((omega, len), (dv, rho))| {
                 for n in 0..omega.len() {
-                    let (i, nbrs) = (b * BLOCK + n, block.of(n));
+                    let (i, nbrs) = (first + n, block.of(at + n));
                     let sums = sums.curl::<XSPH>(pred, vel, i, nbrs, k.h, k.h2);
                     omega[n] = scale * sums.omega;
                     len[n] = omega[n].length();
@@ -519,7 +539,8 @@ impl World {
                         rho[n] = d.fluid_density(sums.w) + rho0 * walls.density(pred[i]);
                     }
                 }
-            });
+            },
+        );
         let (omega, omega_len, xsph) = (&s.omega, &s.omega_len, &s.xsph);
         per_particle(blocks, &mut s.vel_next, |i, nbrs, v| {
             let sum = sums.eta(pred, omega_len, i, nbrs, k.h, k.h2);
