@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use super::simd::{self, Path};
 
-/// Particles per neighbour block (and per parallel work item in the solver).
+/// Particles per neighbour block (the solver's parallel work items are a quarter of one).
 pub const BLOCK: usize = 1024;
 
 /// The neighbours of [`BLOCK`] consecutive (cell-ordered) particles.
