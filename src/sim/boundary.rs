@@ -152,10 +152,62 @@ impl Walls {
                 grad: grad * (self.psi * self.inv_h),
             };
         }
+        if near.count_ones() == 2 {
+            // Two planes (an edge of the box): the general sum's terms in its order,
+            // without its loops; planes of one axis (a box thinner than 2h) go on below.
+            let plane = |k: u32| {
+                let k = k as usize;
+                if k < 3 {
+                    (k, lo[k].max(0.0), 1.0)
+                } else {
+                    (k - 3, hi[k - 3].max(0.0), -1.0)
+                }
+            };
+            let (first, second) = (
+                plane(near.trailing_zeros()),
+                plane(31 - near.leading_zeros()),
+            );
+            let (lower, upper) = if first.0 < second.0 {
+                (first, second)
+            } else {
+                (second, first)
+            };
+            if lower.0 != upper.0 {
+                return self.sample_edge(lower, upper);
+            }
+        }
         self.sample_corner(x)
     }
 
-    /// [`Walls::sample`] where planes meet (or none is near): inclusion and exclusion.
+    /// [`Walls::sample`] within reach of two planes of different axes, `(axis, distance
+    /// in h, sign of ∂d/∂x)` with `a.0 < b.0`: term for term what [`Walls::sample_corner`]
+    /// adds for them.
+    #[inline]
+    fn sample_edge(&self, a: (usize, f32, f32), b: (usize, f32, f32)) -> WallSample {
+        let t = self.tables;
+        // The density loop visits axis a then axis b; each subtracts the overlap with the
+        // plane of the next axis round, which is b for a when b = a + 1, else a for b.
+        let a_then_b = b.0 == a.0 + 1;
+        let mut density = 0.0f32;
+        density += plane_density(a.1);
+        if a_then_b {
+            density -= t.edge_w.at2(a.1, b.1);
+        }
+        density += plane_density(b.1);
+        if !a_then_b {
+            density -= t.edge_w.at2(b.1, a.1);
+        }
+        let mut grad = Vec3A::ZERO;
+        grad[a.0] -= a.2 * (plane_spiky(a.1) - t.edge_g.at2(a.1, b.1));
+        grad[b.0] -= b.2 * (plane_spiky(b.1) - t.edge_g.at2(b.1, a.1));
+        WallSample {
+            density: self.psi * density,
+            grad: grad * (self.psi * self.inv_h),
+        }
+    }
+
+    /// [`Walls::sample`] where three planes meet, or two of one axis (or none is near):
+    /// inclusion and exclusion.
     fn sample_corner(&self, x: Vec3A) -> WallSample {
         // Active planes per axis: (distance in units of h, sign of ∂d/∂x).
         let mut planes: [[(f32, f32); 2]; 3] = [[(1.0, 0.0); 2]; 3];
@@ -426,6 +478,39 @@ mod tests {
 
     /// The one-plane shortcut of `sample` is the general sum's answer bit for bit, on
     /// each of the six planes, at every depth and away from the edges and corners.
+    #[test]
+    fn two_planes_give_what_the_general_sum_gives() {
+        let basin = Basin {
+            min: Vec3A::new(-1.0, 0.0, 2.0),
+            max: Vec3A::new(3.0, 1.5, 5.0),
+            restitution: 0.0,
+        };
+        let walls = Walls::new(&basin, 0.2, 0.1);
+        let centre = 0.5 * (basin.min + basin.max);
+        let bits = |s: WallSample| (s.density.to_bits(), s.grad.to_array().map(f32::to_bits));
+        let mut checked = 0;
+        // Every edge: two axes, each at its min or max plane, at distances 0..0.21 m.
+        for a in 0..3 {
+            for b in a + 1..3 {
+                for (pa, ia) in [(basin.min[a], 1.0), (basin.max[a], -1.0)] {
+                    for (pb, ib) in [(basin.min[b], 1.0), (basin.max[b], -1.0)] {
+                        for k in 0..=60 {
+                            for l in 0..=60 {
+                                let mut x = centre;
+                                x[a] = pa + ia * 0.21 * k as f32 / 60.0;
+                                x[b] = pb + ib * 0.21 * l as f32 / 60.0;
+                                let (fast, general) = (walls.sample(x), walls.sample_corner(x));
+                                assert_eq!(bits(fast), bits(general), "{x} near axes {a}, {b}");
+                                checked += usize::from(fast.density > 0.0);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 30_000, "{checked}");
+    }
+
     #[test]
     fn one_plane_gives_what_the_general_sum_gives() {
         let basin = Basin {
