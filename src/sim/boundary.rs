@@ -476,18 +476,26 @@ mod tests {
         (a - b).abs() <= tol
     }
 
-    /// The one-plane shortcut of `sample` is the general sum's answer bit for bit, on
-    /// each of the six planes, at every depth and away from the edges and corners.
-    #[test]
-    fn two_planes_give_what_the_general_sum_gives() {
+    /// The box the shortcut tests sample, its walls and its centre.
+    fn shortcut_box() -> (Basin, Walls, Vec3A) {
         let basin = Basin {
             min: Vec3A::new(-1.0, 0.0, 2.0),
             max: Vec3A::new(3.0, 1.5, 5.0),
             restitution: 0.0,
         };
         let walls = Walls::new(&basin, 0.2, 0.1);
-        let centre = 0.5 * (basin.min + basin.max);
-        let bits = |s: WallSample| (s.density.to_bits(), s.grad.to_array().map(f32::to_bits));
+        (basin, walls, 0.5 * (basin.min + basin.max))
+    }
+
+    fn bits(s: WallSample) -> (u32, [u32; 3]) {
+        (s.density.to_bits(), s.grad.to_array().map(f32::to_bits))
+    }
+
+    /// The edge shortcut of `sample` is the general sum's answer bit for bit, along each
+    /// of the twelve edges, at every pair of depths and away from the corners.
+    #[test]
+    fn two_planes_give_what_the_general_sum_gives() {
+        let (basin, walls, centre) = shortcut_box();
         let mut checked = 0;
         // Every edge: two axes, each at its min or max plane, at distances 0..0.21 m.
         for a in 0..3 {
@@ -511,15 +519,11 @@ mod tests {
         assert!(checked > 30_000, "{checked}");
     }
 
+    /// The one-plane shortcut of `sample` is the general sum's answer bit for bit, on
+    /// each of the six planes, at every depth and away from the edges and corners.
     #[test]
     fn one_plane_gives_what_the_general_sum_gives() {
-        let basin = Basin {
-            min: Vec3A::new(-1.0, 0.0, 2.0),
-            max: Vec3A::new(3.0, 1.5, 5.0),
-            restitution: 0.0,
-        };
-        let walls = Walls::new(&basin, 0.2, 0.1);
-        let centre = 0.5 * (basin.min + basin.max);
+        let (basin, walls, centre) = shortcut_box();
         let mut checked = 0;
         for a in 0..3 {
             for k in 0..=400 {
@@ -528,8 +532,6 @@ mod tests {
                     let mut x = centre;
                     x[a] = plane + inward * d;
                     let (fast, general) = (walls.sample(x), walls.sample_corner(x));
-                    let bits =
-                        |s: WallSample| (s.density.to_bits(), s.grad.to_array().map(f32::to_bits));
                     assert_eq!(bits(fast), bits(general), "axis {a}, {d} m from {plane}");
                     checked += usize::from(d < 0.2);
                 }
