@@ -9,10 +9,11 @@
 //! interleaved, and an estimated reciprocal square root (one Newton step) in place of the
 //! exact root and division, were each no faster (measured 2026-12-17); the gathers and
 //! the half-empty last chunk of each list are what they spend. The portable loops, which
-//! the compiler does not vectorise across neighbours, take about twice as long. Which path runs is decided once per world
-//! from the CPU ([`Path::detect`]); each path is deterministic on its own (same machine,
-//! any thread count), and the two agree to rounding, not bit for bit: the lane sums add
-//! in another order.
+//! the compiler does not vectorise across neighbours, take about twice as long.
+//!
+//! Which path runs is decided once per world from the CPU ([`Path::detect`]); each path
+//! is deterministic on its own (same machine, any thread count), and the two agree to
+//! rounding, not bit for bit: the lane sums add in another order.
 
 use glam::Vec3A;
 
