@@ -136,47 +136,45 @@ impl Walls {
         let lo = (x - self.min) * self.inv_h;
         let hi = (self.max - x) * self.inv_h;
         let near = lo.cmplt(Vec3A::ONE).bitmask() | (hi.cmplt(Vec3A::ONE).bitmask() << 3);
-        if near.count_ones() == 1 {
-            // One plane within reach (a floor, a face away from the edges: most samples):
-            // what the general sum below gives for one plane, term for term.
-            let k = near.trailing_zeros() as usize;
-            let (a, q, sign) = if k < 3 {
+        // Bit k of `near` is the plane `(axis, distance in h, sign of ∂d/∂x)`.
+        let plane = |k: u32| {
+            let k = k as usize;
+            if k < 3 {
                 (k, lo[k].max(0.0), 1.0)
             } else {
                 (k - 3, hi[k - 3].max(0.0), -1.0)
-            };
-            let mut grad = Vec3A::ZERO;
-            grad[a] = 0.0 - sign * plane_spiky(q);
-            return WallSample {
-                density: self.psi * (0.0 + plane_density(q)),
-                grad: grad * (self.psi * self.inv_h),
-            };
-        }
-        if near.count_ones() == 2 {
-            // Two planes (an edge of the box): the general sum's terms in its order,
-            // without its loops; planes of one axis (a box thinner than 2h) go on below.
-            let plane = |k: u32| {
-                let k = k as usize;
-                if k < 3 {
-                    (k, lo[k].max(0.0), 1.0)
-                } else {
-                    (k - 3, hi[k - 3].max(0.0), -1.0)
-                }
-            };
-            let (first, second) = (
-                plane(near.trailing_zeros()),
-                plane(31 - near.leading_zeros()),
-            );
-            let (lower, upper) = if first.0 < second.0 {
-                (first, second)
-            } else {
-                (second, first)
-            };
-            if lower.0 != upper.0 {
-                return self.sample_edge(lower, upper);
             }
+        };
+        match near.count_ones() {
+            // One plane within reach (a floor, a face away from the edges: most samples).
+            1 => return self.sample_plane(plane(near.trailing_zeros())),
+            // Two (an edge of the box); planes of one axis (a box thinner than 2h) go on
+            // to the general sum.
+            2 => {
+                let (p, q) = (
+                    plane(near.trailing_zeros()),
+                    plane(31 - near.leading_zeros()),
+                );
+                let (lower, upper) = if p.0 < q.0 { (p, q) } else { (q, p) };
+                if lower.0 != upper.0 {
+                    return self.sample_edge(lower, upper);
+                }
+            }
+            _ => {}
         }
         self.sample_corner(x)
+    }
+
+    /// [`Walls::sample`] within reach of one plane `(axis, distance in h, sign of ∂d/∂x)`:
+    /// term for term what [`Walls::sample_corner`] adds for it.
+    #[inline]
+    fn sample_plane(&self, (axis, q, sign): (usize, f32, f32)) -> WallSample {
+        let mut grad = Vec3A::ZERO;
+        grad[axis] = 0.0 - sign * plane_spiky(q);
+        WallSample {
+            density: self.psi * (0.0 + plane_density(q)),
+            grad: grad * (self.psi * self.inv_h),
+        }
     }
 
     /// [`Walls::sample`] within reach of two planes of different axes, `(axis, distance
