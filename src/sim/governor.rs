@@ -3,11 +3,18 @@
 //! next step, so a test drives it with synthetic timings and the node loop (or
 //! `fountain simulate --governor`) with measured ones.
 //!
-//! Its ladder, from the most accurate rung down: the scene's effects rate and the
-//! ceiling's iterations; then, for a scene whose vorticity or XSPH act every substep,
-//! the same iterations with the effects once a step (`time.effects = "step"`, which the
-//! physics tests show costs no accuracy the laws can see: docs/SOLVER.md); then fewer
-//! iterations, down to the floor. Raising climbs back the same way.
+//! Its ladder, from the most accurate rung down: the scene's effects rate, substeps and
+//! the ceiling's iterations; then, for a scene whose vorticity or XSPH act every substep,
+//! the same with the effects once a step (`time.effects = "step"`, which the physics
+//! tests show costs no accuracy the laws can see: docs/SOLVER.md); then fewer substeps,
+//! down to the substep floor; then fewer iterations, down to the floor. Raising climbs
+//! back the same way. Substeps go before iterations because they are the better buy:
+//! `fountain bench converge` measures 4 iterations at 2 substeps of a 1/60 s frame
+//! cheaper than 1 iteration at 4 (2.6 against 2.9 wall s) and closer to physics (a
+//! resting column loses 1.7 % of its volume, not 2.5 %; the jets stay within 1 % of
+//! ballistic): docs/BENCHMARKS.md, "The real-time governor". The CFL limit still adds
+//! substeps where the fastest particle needs them (`time.max_cfl`), so the rung lowers
+//! only the count a step starts from.
 //!
 //! Lowering is immediate (an overrun is late already), raising needs `patience`
 //! consecutive steps of slack: the band between `slack` and `overrun` of the budget is
@@ -19,7 +26,7 @@
 
 use std::time::Duration;
 
-use super::params::EffectRate;
+use super::params::{EffectRate, TimeParams};
 
 /// How the governor decides.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,6 +47,40 @@ pub struct GovernorParams {
     /// Whether the effects rate is a rung above the iterations: the scene runs vorticity
     /// or XSPH every substep, so once a step is a saving (default: `false`).
     pub effects_rung: bool,
+    /// The substeps it may take away before an iteration, from the scene's count (where
+    /// it starts) down to a floor; `None` (the default) where the scene's count stands.
+    pub substeps: Option<Span>,
+}
+
+/// A range of counts a rung moves over: `floor..=ceiling`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Span {
+    /// The fewest.
+    pub floor: u32,
+    /// The most, and where it starts.
+    pub ceiling: u32,
+}
+
+impl Span {
+    /// `floor..=ceiling`, or `None` where that leaves nothing to take away (a floor at
+    /// or above the ceiling).
+    pub fn new(floor: u32, ceiling: u32) -> Option<Self> {
+        let floor = floor.max(1);
+        (floor < ceiling).then_some(Self { floor, ceiling })
+    }
+
+    /// The substeps a scene stepping as `time` may move over: from its `time.substeps`
+    /// down to the fewest that keep a substep within `longest` seconds
+    /// (`governor.longest_substep`); `None` for `longest = 0`, or where its substeps are
+    /// that short already.
+    pub fn within(longest: f32, time: &TimeParams) -> Option<Self> {
+        if longest <= 0.0 {
+            return None;
+        }
+        // The slack keeps 1/60 s over 1/120 s at 2 whichever way f32 rounds them.
+        let fewest = (time.dt / longest - 1e-3).ceil().max(1.0) as u32;
+        Self::new(fewest, time.substeps)
+    }
 }
 
 impl GovernorParams {
@@ -53,6 +94,7 @@ impl GovernorParams {
             slack: 0.6,
             patience: 10,
             effects_rung: false,
+            substeps: None,
         }
     }
 }
@@ -62,9 +104,10 @@ impl GovernorParams {
 pub enum Choice {
     /// Keep the iterations.
     Hold,
-    /// The step overran: the effects once a step, or fewer iterations.
+    /// The step overran: the effects once a step, fewer substeps or fewer iterations.
     Lower,
-    /// Enough slack for long enough: one more iteration, or the effects every substep.
+    /// Enough slack for long enough: one more iteration, one more substep, or the
+    /// effects every substep.
     Raise,
     /// The step overran at the floor: it cannot keep real time.
     Behind,
@@ -76,6 +119,7 @@ pub struct Governor {
     params: GovernorParams,
     iterations: u32,
     effects: EffectRate,
+    substeps: Option<u32>,
     slack_steps: u32,
     last: Choice,
 }
@@ -88,6 +132,7 @@ impl Governor {
         Self {
             iterations: params.ceiling.max(floor),
             effects: EffectRate::Substep,
+            substeps: params.substeps.map(|s| s.ceiling),
             params,
             slack_steps: 0,
             last: Choice::Hold,
@@ -105,6 +150,12 @@ impl Governor {
         self.params.effects_rung.then_some(self.effects)
     }
 
+    /// The substeps the next step starts from, where [`GovernorParams::substeps`] lets it
+    /// choose; `None` where the scene's count stands.
+    pub fn substeps(&self) -> Option<u32> {
+        self.substeps
+    }
+
     /// The last choice.
     pub fn last_choice(&self) -> Choice {
         self.last
@@ -117,25 +168,37 @@ impl Governor {
 
     /// Takes the wall time of the step just run (at [`Governor::iterations`]) and
     /// returns the iterations for the next one. An overrun first moves the effects to
-    /// once a step (where [`GovernorParams::effects_rung`]), then scales the iterations
-    /// by the budget's share of the step time (the solve is most of a step, so cost is
-    /// about proportional), by at least one, down to the floor. Slack raises the
-    /// iterations to the ceiling, then the effects back to every substep.
+    /// once a step (where [`GovernorParams::effects_rung`]), then scales the substeps
+    /// (where [`GovernorParams::substeps`]) and after them the iterations by the
+    /// budget's share of the step time (the solve is most of a step, so cost is about
+    /// proportional to either), by at least one, down to their floors. Slack raises the
+    /// iterations to the ceiling, then the substeps, then the effects back to every
+    /// substep, one rung per `patience` steps.
     pub fn observe(&mut self, step_wall: Duration) -> u32 {
         let p = &self.params;
         let budget = p.budget.as_secs_f64().max(1e-9);
         let load = step_wall.as_secs_f64() / budget;
         let effects_rung = p.effects_rung;
+        // At least one fewer, at most in proportion to the overrun, never below `floor`.
+        let scaled = |n: u32, floor: u32| {
+            let s = (n as f64 * p.overrun as f64 / load).floor() as u32;
+            s.min(n - 1).max(floor)
+        };
+        let substeps = p.substeps.zip(self.substeps);
         self.last = if load > p.overrun as f64 {
             self.slack_steps = 0;
             if effects_rung && self.effects == EffectRate::Substep {
                 self.effects = EffectRate::Step;
                 Choice::Lower
+            } else if let Some((span, n)) = substeps
+                && n > span.floor
+            {
+                self.substeps = Some(scaled(n, span.floor));
+                Choice::Lower
             } else if self.iterations <= p.floor {
                 Choice::Behind
             } else {
-                let scaled = (self.iterations as f64 * p.overrun as f64 / load).floor() as u32;
-                self.iterations = scaled.min(self.iterations - 1).max(p.floor);
+                self.iterations = scaled(self.iterations, p.floor);
                 Choice::Lower
             }
         } else if load < p.slack as f64 {
@@ -145,6 +208,12 @@ impl Governor {
             } else if self.iterations < p.ceiling {
                 self.slack_steps = 0;
                 self.iterations += 1;
+                Choice::Raise
+            } else if let Some((span, n)) = substeps
+                && n < span.ceiling
+            {
+                self.slack_steps = 0;
+                self.substeps = Some(n + 1);
                 Choice::Raise
             } else if effects_rung && self.effects == EffectRate::Step {
                 self.slack_steps = 0;
@@ -281,6 +350,88 @@ mod tests {
             ]
         );
         assert_eq!(g.last_choice(), Choice::Hold);
+    }
+
+    #[test]
+    fn substeps_go_after_the_effects_before_the_iterations_and_come_back_between_them() {
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.effects_rung = true;
+        p.substeps = Span::new(2, 4);
+        let mut g = Governor::new(p);
+        let (sub, step) = (Some(EffectRate::Substep), Some(EffectRate::Step));
+        let state = |g: &Governor| (g.iterations(), g.substeps(), g.effects());
+        assert_eq!(state(&g), (4, Some(4), sub));
+        // The first overrun takes the effects rung, whatever its size.
+        g.observe(ms(40.0));
+        assert_eq!(state(&g), (4, Some(4), step));
+        // A slight overrun takes one substep (4 · 0.9/0.95 = 3.8 → 3) ...
+        g.observe(ms(9.5));
+        assert_eq!(state(&g), (4, Some(3), step));
+        // ... a large one as many as its size asks, down to the floor (3 · 0.9/4 → 2) ...
+        g.observe(ms(40.0));
+        assert_eq!(
+            (state(&g), g.last_choice()),
+            ((4, Some(2), step), Choice::Lower)
+        );
+        // ... and only then the iterations go (4 · 0.9/0.95 = 3.8 → 3).
+        g.observe(ms(9.5));
+        assert_eq!(state(&g), (3, Some(2), step));
+        // Slack climbs back the same way: the iterations, the substeps, the effects.
+        let mut raises = Vec::new();
+        for _ in 0..100 {
+            let before = state(&g);
+            g.observe(ms(1.0));
+            if state(&g) != before {
+                raises.push(state(&g));
+            }
+        }
+        assert_eq!(
+            raises,
+            [
+                (4, Some(2), step),
+                (4, Some(3), step),
+                (4, Some(4), step),
+                (4, Some(4), sub)
+            ]
+        );
+    }
+
+    #[test]
+    fn the_longest_substep_sets_the_fewest_substeps() {
+        let time = |dt: f32, substeps: u32| TimeParams {
+            dt,
+            substeps,
+            ..Default::default()
+        };
+        let span = |floor, ceiling| Some(Span { floor, ceiling });
+        let frame = 0.016666667;
+        assert_eq!(Span::within(1.0 / 120.0, &time(frame, 4)), span(2, 4));
+        assert_eq!(Span::within(0.008333334, &time(frame, 4)), span(2, 4));
+        assert_eq!(Span::within(0.05, &time(frame, 4)), span(1, 4));
+        assert_eq!(Span::within(1.0 / 120.0, &time(0.02, 10)), span(3, 10));
+        assert_eq!(Span::within(0.0, &time(frame, 4)), None);
+        assert_eq!(Span::within(1.0 / 240.0, &time(frame, 4)), None);
+        assert_eq!(Span::within(1.0 / 120.0, &time(frame, 2)), None);
+    }
+
+    #[test]
+    fn a_substep_floor_at_or_above_the_scenes_count_is_no_rung() {
+        assert_eq!(Span::new(4, 4), None);
+        assert_eq!(Span::new(6, 4), None);
+        assert_eq!(
+            Span::new(0, 3),
+            Some(Span {
+                floor: 1,
+                ceiling: 3
+            })
+        );
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.substeps = Span::new(4, 4);
+        let mut g = Governor::new(p);
+        assert_eq!(g.substeps(), None);
+        // Without the rung an overrun goes straight to the iterations.
+        assert_eq!(g.observe(ms(20.0)), 1);
+        assert_eq!(g.substeps(), None);
     }
 
     #[test]

@@ -368,6 +368,18 @@ impl World {
         Ok(())
     }
 
+    /// Sets the substeps a step starts from (`time.substeps`; the CFL limit may still
+    /// take more); refused (and nothing changed) where the scene would not take the
+    /// count: `1..=1000`, a substep of at least 1 µs, XSPH's pull over the substep
+    /// within the neighbours' mean.
+    pub fn set_substeps(&mut self, substeps: u32) -> Result<(), InvalidParam> {
+        let mut p = self.params.clone();
+        p.time.substeps = substeps;
+        p.validate()?;
+        self.params.time.substeps = substeps;
+        Ok(())
+    }
+
     /// Sets how often vorticity confinement and XSPH act; refused (and nothing changed)
     /// where XSPH's pull over the time it would cover passes the neighbours' mean.
     pub fn set_effects(&mut self, rate: params::EffectRate) -> Result<(), InvalidParam> {
