@@ -163,14 +163,27 @@ fn simulate_with_the_governor_and_a_preset_reports_iterations() {
         stderr.contains("(2 substeps each)"),
         "fast takes 2 substeps: {stderr}"
     );
+    // 2 substeps of 1/60 s are the governor's longest already: it keeps them.
+    assert!(stderr.contains("substeps fixed (mean 2.00)"), "{stderr}");
 }
 
 #[test]
 fn bad_bench_flags_get_a_clear_error() {
-    let cases: [(&[&str], &str); 8] = [
+    let cases: [(&[&str], &str); 9] = [
         (
             &["simulate", "--steps", "1", "--quality", "fastest"],
             "fast, balanced, accurate",
+        ),
+        (
+            &[
+                "simulate",
+                "--steps",
+                "1",
+                "--governor",
+                "--governor-longest-substep",
+                "0.5",
+            ],
+            "0..=0.1",
         ),
         (&["bench", "trade", "--rates", "5"], "--rates"),
         (&["bench", "trade", "--duration=-1"], "--duration"),

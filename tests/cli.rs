@@ -248,7 +248,8 @@ jitter = 0.0
 #[test]
 fn a_governed_simulation_re_simulates_bit_for_bit() {
     // The 16k-particle fountain cannot hold real time here, so the governor lowers the
-    // iterations; each change is recorded, and the re-simulation applies it again.
+    // substeps and then the iterations; each change is recorded, and the re-simulation
+    // applies it again.
     let (mcap, csv) = (tmp("gov.mcap"), tmp("gov.csv"));
     let out = fountain(&[
         "simulate",
@@ -269,14 +270,21 @@ fn a_governed_simulation_re_simulates_bit_for_bit() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = std::fs::read_to_string(&csv).unwrap();
-    let iterations: Vec<&str> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(7).unwrap())
-        .collect();
+    let column = |k: usize| -> Vec<u32> {
+        (text.lines().skip(1))
+            .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+            .collect()
+    };
+    // `iterations` and `substeps` (the CFL limit may add to the governor's count, but
+    // never takes a step below 1/120 s: 2 substeps of the 1/60 s frame).
+    let (iterations, substeps) = (column(7), column(14));
     assert!(
         iterations.iter().any(|&i| i != iterations[0]),
         "the governor never changed the iterations: {iterations:?}"
+    );
+    assert!(
+        substeps[0] >= 4 && substeps.iter().any(|&s| s < 4) && substeps.iter().all(|&s| s >= 2),
+        "the governor did not take the substeps first: {substeps:?}"
     );
     let out = fountain(&["replay", "--resimulate", mcap.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -35,6 +35,18 @@ fn out_of_range_values_name_their_key() {
         ("[governor]\nslack = nan\n", "governor.slack"),
         ("[governor]\npatience = 0\n", "governor.patience"),
         (
+            "[governor]\nlongest_substep = -0.01\n",
+            "governor.longest_substep",
+        ),
+        (
+            "[governor]\nlongest_substep = 0.2\n",
+            "governor.longest_substep",
+        ),
+        (
+            "[governor]\nlongest_substep = nan\n",
+            "governor.longest_substep",
+        ),
+        (
             "[pacing]\nreal_time = false\n[governor]\nenabled = true\n",
             "governor.enabled = true is outside pacing.real_time = true",
         ),

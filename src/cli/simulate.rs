@@ -43,14 +43,22 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub quality: Option<fountain::sim::Quality>,
     /// Pace to real time (one step per `time.dt` of wall time) and let the real-time
-    /// governor lower the solver iterations when a step overruns and raise them again
-    /// with slack; the diagnostics CSV's `iterations` column shows its choice.
+    /// governor lower the substeps and then the solver iterations when a step overruns
+    /// and raise them again with slack; the diagnostics CSV's `substeps` and
+    /// `iterations` columns show what each step ran.
     #[arg(long)]
     pub governor: bool,
     /// The fewest iterations the governor may go down to.
-    #[arg(long, default_value_t = 1, requires = "governor",
+    #[arg(long, default_value_t = fountain::config::node::DEFAULT_FLOOR, requires = "governor",
           value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub governor_floor: u32,
+    /// The longest substep the governor may go to before it takes an iteration, s (0
+    /// keeps the scene's substeps): it lowers the substeps first, down to the fewest
+    /// that keep a substep this short.
+    #[arg(long, value_name = "S", requires = "governor",
+          default_value_t = fountain::config::node::DEFAULT_LONGEST_SUBSTEP,
+          value_parser = longest_substep)]
+    pub governor_longest_substep: f32,
     /// Record every step to this MCAP file (simulation-time stamps).
     #[arg(long, short = 'o', value_name = "FILE.mcap")]
     pub output: Option<PathBuf>,
@@ -96,6 +104,7 @@ pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
     options.pacing.real_time = args.governor;
     options.governor.enabled = args.governor;
     options.governor.floor = args.governor_floor;
+    options.governor.longest_substep = args.governor_longest_substep;
     let mut node = Node::new(world, SystemClock::default(), options);
     let summary = Rc::new(RefCell::new(RunSummary::default()));
     node.add_sink(Box::new(summary.clone()));
@@ -198,14 +207,36 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
     if let (Some(g), true) = (&status.governor, args.steps > 0) {
         let (_, least, most) = summary.iterations;
         eprintln!(
-            "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps behind at the floor, iterations {least}..={most} (mean {:.2}), lowered {} times, raised {} times",
+            "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps behind at the floor, iterations {least}..={most} (mean {:.2}), substeps {} (mean {:.2}), lowered {} times, raised {} times",
             d.time / wall,
             g.behind,
             args.steps,
             summary.mean_iterations(),
+            substep_range(g),
+            g.mean_substeps(),
             g.lowered,
             g.raised,
         );
+    }
+}
+
+/// The substeps the governor moves over, as a log line shows them: `2..=4`, or `fixed`
+/// where the scene's count stands (the CFL limit may still add some).
+pub(crate) fn substep_range(g: &fountain::node::GovernorStatus) -> String {
+    g.substeps.map_or("fixed".into(), |(_, s)| {
+        format!("{}..={}", s.floor, s.ceiling)
+    })
+}
+
+/// `--governor-longest-substep`: 0..=0.1 s.
+fn longest_substep(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
+    if (0.0..=0.1).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{v} is not in 0..=0.1 s (0 keeps the scene's substeps)"
+        ))
     }
 }
 

@@ -185,15 +185,17 @@ impl Default for Iox2Config {
 
 /// The real-time governor (`[governor]`): with it on, a paced node that overruns its
 /// step budget (the scene's `time.dt` of wall time per step, publishing included)
-/// lowers the solver iterations, down to `floor`, and raises them again, up to
-/// `ceiling`, when there is slack (see [`crate::sim::governor`]).
+/// lowers the substeps, down to those of `longest_substep`, then the solver iterations,
+/// down to `floor`, and raises them again, up to `ceiling` and the scene's substeps,
+/// when there is slack (see [`crate::sim::governor`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GovernorConfig {
-    /// Let the governor choose the iterations (default: `false`; `--governor` turns it
-    /// on). Needs `pacing.real_time`: without pacing there is no budget to keep.
+    /// Let the governor choose the substeps and iterations (default: `false`;
+    /// `--governor` turns it on). Needs `pacing.real_time`: without pacing there is no
+    /// budget to keep.
     pub enabled: bool,
-    /// Fewest iterations it goes down to (default: `1`), `1..=1000`.
+    /// Fewest iterations it goes down to (default: [`DEFAULT_FLOOR`] = `2`), `1..=1000`.
     pub floor: u32,
     /// Most iterations it goes up to, and where it starts (default: none = the scene's
     /// `solver.iterations`), `floor..=1000`. The `solver_iterations` parameter sets it
@@ -208,17 +210,33 @@ pub struct GovernorConfig {
     /// Consecutive slack steps before it raises the iterations by one (default: `10`),
     /// `1..=100000`.
     pub patience: u32,
+    /// The longest substep it may go to, s, before it takes an iteration (default:
+    /// [`DEFAULT_LONGEST_SUBSTEP`], 1/120 s: 2 substeps of a 1/60 s frame), `0..=0.1`; `0`
+    /// keeps the scene's substeps. It lowers the substeps from the scene's
+    /// `time.substeps` to the fewest that keep a substep this short, and raises them back
+    /// before the effects (see [`crate::sim::governor`]).
+    pub longest_substep: f32,
 }
+
+/// Default [`GovernorConfig::floor`]: 2 iterations. Below it, at substeps of 1/120 s,
+/// `fountain bench converge` measures a resting column losing 10.9 % of its volume and a
+/// closed tank's frame gaining energy (2 iterations: 3.4 %, and none gains).
+pub const DEFAULT_FLOOR: u32 = 2;
+
+/// Default [`GovernorConfig::longest_substep`]: 1/120 s, where `fountain bench converge`
+/// measures the jets within 1 % of ballistic at 4 iterations.
+pub const DEFAULT_LONGEST_SUBSTEP: f32 = 1.0 / 120.0;
 
 impl Default for GovernorConfig {
     fn default() -> Self {
         Self {
             enabled: false,
-            floor: 1,
+            floor: DEFAULT_FLOOR,
             ceiling: None,
             overrun: 0.9,
             slack: 0.6,
             patience: 10,
+            longest_substep: DEFAULT_LONGEST_SUBSTEP,
         }
     }
 }
@@ -371,6 +389,13 @@ impl NodeConfig {
         }
         if !(1..=100_000).contains(&g.patience) {
             return bad("governor.patience", g.patience.to_string(), "1..=100000");
+        }
+        if !(0.0..=0.1).contains(&g.longest_substep) {
+            return bad(
+                "governor.longest_substep",
+                g.longest_substep.to_string(),
+                "0..=0.1 s (0 keeps the scene's substeps)",
+            );
         }
         if g.enabled && !self.pacing.real_time {
             return bad(

@@ -275,8 +275,18 @@ pub fn diagnostics_message(
                     .map_or("the scene's".into(), |r| format!("{r:?}").to_lowercase()),
             ),
             kv(
+                "governor_substeps",
+                g.substeps.map_or("the scene's".into(), |(n, span)| {
+                    format!("{n} ({}..={})", span.floor, span.ceiling)
+                }),
+            ),
+            kv(
                 "governor_mean_iterations",
                 format!("{:.2}", g.mean_iterations()),
+            ),
+            kv(
+                "governor_mean_substeps",
+                format!("{:.2}", g.mean_substeps()),
             ),
             kv("step_load", format!("{:.3}", g.load)),
         ]),

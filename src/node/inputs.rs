@@ -38,6 +38,8 @@ pub enum Input {
     Reset,
     /// Constraint iterations per substep.
     SetIterations(u32),
+    /// Substeps a step starts from (the governor's rung above the iterations).
+    SetSubsteps(u32),
     /// How often vorticity confinement and XSPH act (the governor's first rung).
     SetEffects(crate::sim::params::EffectRate),
     /// Points publish rate, Hz (0 = every step).

@@ -19,7 +19,7 @@ pub use inputs::{Input, Rejection};
 use crate::config::node::{GovernorConfig, PacingConfig};
 use crate::frame::Frame;
 use crate::music::{self, Conductor};
-use crate::sim::governor::{Choice, Governor, GovernorParams};
+use crate::sim::governor::{Choice, Governor, GovernorParams, Span};
 use crate::sim::{Pump, World};
 
 /// Wall time for the loop (pacing, step timing and idle waits): the crate's one clock
@@ -130,6 +130,9 @@ pub struct GovernorStatus {
     /// The effects rate it chose for the next step; `None` where the scene's stands
     /// (its effects act once a step already, or it has none).
     pub effects: Option<crate::sim::params::EffectRate>,
+    /// The substeps it chose for the next step to start from, and the span it moves
+    /// them over; `None` where the scene's count stands (`governor.longest_substep`).
+    pub substeps: Option<(u32, Span)>,
     /// Its last choice.
     pub choice: Choice,
     /// The last observed step's wall time (publishing included) over the budget `dt`.
@@ -142,12 +145,20 @@ pub struct GovernorStatus {
     pub behind: u64,
     /// Steps it observed, and the sum of the iterations they ran with (for the mean).
     pub observed: (u64, u64),
+    /// The sum of the substeps the observed steps ran (the CFL limit's included).
+    pub observed_substeps: u64,
 }
 
 impl GovernorStatus {
     /// Mean iterations of the observed steps (0 before the first).
     pub fn mean_iterations(&self) -> f64 {
         self.observed.1 as f64 / self.observed.0.max(1) as f64
+    }
+
+    /// Mean substeps the observed steps ran, the CFL limit's included (0 before the
+    /// first).
+    pub fn mean_substeps(&self) -> f64 {
+        self.observed_substeps as f64 / self.observed.0.max(1) as f64
     }
 }
 
@@ -389,6 +400,32 @@ fn effects_rung(scene: &crate::sim::SceneParams) -> bool {
         && once.validate().is_ok()
 }
 
+/// A setting the governor changes, as it goes to the world and to the sinks.
+#[derive(Clone, Copy, Debug)]
+enum Setting {
+    Iterations(u32),
+    Substeps(u32),
+    Effects(crate::sim::params::EffectRate),
+}
+
+impl Setting {
+    fn input(self) -> Input {
+        match self {
+            Setting::Iterations(n) => Input::SetIterations(n),
+            Setting::Substeps(n) => Input::SetSubsteps(n),
+            Setting::Effects(r) => Input::SetEffects(r),
+        }
+    }
+
+    fn apply(self, world: &mut World) -> Result<(), crate::sim::InvalidParam> {
+        match self {
+            Setting::Iterations(n) => world.set_iterations(n),
+            Setting::Substeps(n) => world.set_substeps(n),
+            Setting::Effects(r) => world.set_effects(r),
+        }
+    }
+}
+
 impl<C: NodeClock> Node<C> {
     /// A node over `world`.
     pub fn new(mut world: World, clock: C, options: NodeOptions) -> Self {
@@ -404,6 +441,7 @@ impl<C: NodeClock> Node<C> {
                 slack: g.slack,
                 patience: g.patience,
                 effects_rung: effects_rung(world.params()),
+                substeps: Span::within(g.longest_substep, &world.params().time),
                 ..GovernorParams::new(dt, ceiling)
             });
             if let Err(e) = world.set_iterations(governor.iterations()) {
@@ -430,12 +468,14 @@ impl<C: NodeClock> Node<C> {
                 floor: g.params().floor,
                 ceiling: g.params().ceiling,
                 effects: g.effects(),
+                substeps: g.substeps().zip(g.params().substeps),
                 choice: g.last_choice(),
                 load: 0.0,
                 lowered: 0,
                 raised: 0,
                 behind: 0,
                 observed: (0, 0),
+                observed_substeps: 0,
             }),
         };
         let mut frame = Frame::default();
@@ -570,6 +610,7 @@ impl<C: NodeClock> Node<C> {
                             ..g.params().clone()
                         });
                         (st.iterations, st.floor, st.ceiling) = (n, floor, n);
+                        st.substeps = g.substeps().zip(g.params().substeps);
                         format!("solver iterations = {n} (the governor's ceiling)")
                     }
                     _ => format!("solver iterations = {n}"),
@@ -583,6 +624,10 @@ impl<C: NodeClock> Node<C> {
             Input::SetEffects(rate) => match self.world.set_effects(rate) {
                 Ok(()) => format!("effects every {rate:?}").to_lowercase(),
                 Err(e) => self.count_rejection(Rejection::new("effects", e)),
+            },
+            Input::SetSubsteps(n) => match self.world.set_substeps(n) {
+                Ok(()) => format!("substeps = {n}"),
+                Err(e) => self.count_rejection(Rejection::new("substeps", e)),
             },
         }
     }
@@ -727,20 +772,21 @@ impl<C: NodeClock> Node<C> {
 
     /// Lets the governor see what the step just taken cost (stepping and publishing:
     /// both must fit the budget) and applies its choice to the next step. A change goes
-    /// to the sinks as an applied [`Input::SetIterations`], so a recording of a governed
-    /// run re-simulates exactly.
+    /// to the sinks as an applied [`Input::SetIterations`], [`Input::SetSubsteps`] or
+    /// [`Input::SetEffects`], so a recording of a governed run re-simulates exactly.
     fn govern(&mut self, cost: Duration) {
         let (Some(g), Some(st)) = (&mut self.governor, &mut self.status.governor) else {
             return;
         };
-        let ran_with = self.frame.diagnostics.iterations;
+        let ran = &self.frame.diagnostics;
         let before = g.iterations();
         let next = g.observe(cost);
         st.choice = g.last_choice();
         st.iterations = next;
         st.load = (cost.as_secs_f64() / g.params().budget.as_secs_f64().max(1e-9)) as f32;
         st.observed.0 += 1;
-        st.observed.1 += u64::from(ran_with);
+        st.observed.1 += u64::from(ran.iterations);
+        st.observed_substeps += u64::from(ran.substeps);
         match st.choice {
             Choice::Lower => st.lowered += 1,
             Choice::Raise => st.raised += 1,
@@ -748,31 +794,28 @@ impl<C: NodeClock> Node<C> {
             Choice::Hold => {}
         }
         st.effects = g.effects();
-        if next != before {
-            log::debug!(
-                "governor: {:?} to {next} iterations (step load {:.2})",
-                st.choice,
-                st.load
-            );
-            let input = Input::SetIterations(next);
+        st.substeps = g.substeps().zip(g.params().substeps);
+        // The substeps and the effects against the world's, not the governor's last: a
+        // reset or a new ceiling starts the governor over at the top of its ladder. The
+        // substeps go first: XSPH every substep is validated over the substep.
+        let time = &self.world.params().time;
+        let settings = [
+            (next != before).then_some(Setting::Iterations(next)),
+            (g.substeps())
+                .filter(|&n| n != time.substeps)
+                .map(Setting::Substeps),
+            (g.effects())
+                .filter(|&r| r != time.effects)
+                .map(Setting::Effects),
+        ];
+        let (choice, load) = (st.choice, st.load);
+        for setting in settings.into_iter().flatten() {
+            log::debug!("governor: {choice:?} to {setting:?} (step load {load:.2})");
+            let input = setting.input();
             for s in &mut self.sinks {
                 s.applied(&input);
             }
-            if let Err(e) = self.world.set_iterations(next) {
-                log::warn!("governor: {e}");
-            }
-        }
-        // Against the world's rate, not the governor's last: a reset or a new ceiling
-        // starts the governor over at the top of its ladder.
-        if let Some(rate) = g.effects()
-            && rate != self.world.params().time.effects
-        {
-            log::debug!("governor: {:?}: effects every {rate:?}", st.choice);
-            let input = Input::SetEffects(rate);
-            for s in &mut self.sinks {
-                s.applied(&input);
-            }
-            if let Err(e) = self.world.set_effects(rate) {
+            if let Err(e) = setting.apply(&mut self.world) {
                 log::warn!("governor: {e}");
             }
         }

@@ -265,14 +265,16 @@ fn a_note_with_a_duration_ends() {
     assert_eq!(n.world().pump().speed, mapping.idle_speed, "back to idle");
 }
 
-/// A sink whose publishing costs `fixed + per_iteration · iterations` of mock time (the
-/// cost of a step that is mostly solve), and which keeps every iteration count it saw
-/// and every input it was told of.
+/// A sink whose publishing costs `fixed + per_iteration · iterations + per_solve ·
+/// iterations · substeps` of mock time (the cost of a step that is mostly solve), and
+/// which keeps every iteration and substep count it saw and every input it was told of.
 #[derive(Default)]
 struct Machine {
     fixed: Duration,
     per_iteration: Duration,
+    per_solve: Duration,
     iterations: Vec<u32>,
+    substeps: Vec<u32>,
     applied: Vec<Input>,
     statuses: Vec<Option<GovernorStatus>>,
 }
@@ -285,10 +287,12 @@ impl Sink for MachineSink {
     }
     fn publish(&mut self, frame: &Frame, status: &Status) -> Result<(), SinkError> {
         let mut m = self.0.borrow_mut();
-        let its = frame.diagnostics.iterations;
+        let (its, subs) = (frame.diagnostics.iterations, frame.diagnostics.substeps);
         m.iterations.push(its);
+        m.substeps.push(subs);
         m.statuses.push(status.governor);
-        self.1.advance(m.fixed + m.per_iteration * its);
+        self.1
+            .advance(m.fixed + m.per_iteration * its + m.per_solve * its * subs);
         Ok(())
     }
     fn applied(&mut self, input: &Input) {
@@ -303,11 +307,12 @@ fn governed(governor: GovernorConfig) -> (Node<MockClock>, Rc<RefCell<Machine>>)
     })
 }
 
-/// A governed node over [`world`] with its effects once a step already, so that the
-/// governor's only knob is the iterations.
-fn governed_with(options: NodeOptions) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
+/// A governed node over [`world`] with its effects once a step already and the
+/// scene's substeps kept, so that the governor's only knob is the iterations.
+fn governed_with(mut options: NodeOptions) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
     let mut w = world();
     w.set_effects(EffectRate::Step).unwrap();
+    options.governor.longest_substep = 0.0;
     governed_over(w, options)
 }
 
@@ -340,6 +345,7 @@ fn the_governor_takes_the_effects_to_once_a_step_before_it_takes_an_iteration() 
             enabled: true,
             floor: 2,
             ceiling: Some(4),
+            longest_substep: 0.0,
             ..Default::default()
         },
         ..Default::default()
@@ -374,6 +380,99 @@ fn the_governor_takes_the_effects_to_once_a_step_before_it_takes_an_iteration() 
         ]
     );
     assert_eq!(n.world().params().time.effects, EffectRate::Substep);
+}
+
+#[test]
+fn the_governor_takes_substeps_after_the_effects_and_before_the_iterations() {
+    // A pump slow enough that the CFL limit never adds a substep: what runs is what
+    // the governor chose.
+    let mut w = world();
+    w.set_pump(Pump {
+        speed: 1.0,
+        jitter: 0.0,
+    })
+    .unwrap();
+    let p = w.params();
+    assert_eq!((p.time.substeps, p.time.effects), (4, EffectRate::Substep));
+    assert!((p.time.dt - 1.0 / 60.0).abs() < 1e-6);
+    let options = NodeOptions {
+        governor: GovernorConfig {
+            enabled: true,
+            ceiling: Some(4),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (mut n, m) = governed_over(w, options);
+    let dt = Duration::from_secs_f64(n.world().params().time.dt as f64);
+    // 4 iterations of 4 substeps cost two budgets, of 2 substeps one, and 3 of 2
+    // three quarters (in the band: it holds).
+    m.borrow_mut().per_solve = dt / 8;
+    run_steps(&mut n, 20);
+    {
+        let m = m.borrow();
+        // Step 1 overran: the effects went; step 2: the substeps, to the floor of
+        // 1/120 s (4 · 0.9/2 → 2); step 3 (one budget): an iteration.
+        assert_eq!(m.substeps[..4], [4, 4, 2, 2], "{:?}", m.substeps);
+        assert_eq!(m.iterations[..4], [4, 4, 4, 3], "{:?}", m.iterations);
+        assert!(m.substeps[3..].iter().all(|&s| s == 2), "{:?}", m.substeps);
+        assert_eq!(
+            m.applied,
+            [
+                Input::SetEffects(EffectRate::Step),
+                Input::SetSubsteps(2),
+                Input::SetIterations(3)
+            ]
+        );
+    }
+    let g = n.status().governor.unwrap();
+    let span = Span {
+        floor: 2,
+        ceiling: 4,
+    };
+    assert_eq!((g.iterations, g.substeps), (3, Some((2, span))));
+    assert!(
+        (2.0..2.3).contains(&g.mean_substeps()),
+        "{}",
+        g.mean_substeps()
+    );
+    assert_eq!(n.world().params().time.substeps, 2);
+    // Cheap steps: the iterations climb back first, then the substeps, the effects last.
+    m.borrow_mut().per_solve = Duration::from_micros(1);
+    run_steps(&mut n, 60);
+    let m = m.borrow();
+    assert_eq!(
+        m.applied[3..],
+        [
+            Input::SetIterations(4),
+            Input::SetSubsteps(3),
+            Input::SetSubsteps(4),
+            Input::SetEffects(EffectRate::Substep)
+        ]
+    );
+    let p = n.world().params();
+    assert_eq!((p.time.substeps, p.time.effects), (4, EffectRate::Substep));
+}
+
+#[test]
+fn a_longest_substep_no_longer_than_the_scenes_keeps_its_substeps() {
+    for longest in [0.0, 1.0 / 60.0 / 4.0, 1.0 / 60.0 / 8.0] {
+        let options = NodeOptions {
+            governor: GovernorConfig {
+                enabled: true,
+                longest_substep: longest,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (mut n, m) = governed_over(world(), options);
+        assert_eq!(n.status().governor.unwrap().substeps, None, "{longest}");
+        let dt = Duration::from_secs_f64(n.world().params().time.dt as f64);
+        m.borrow_mut().per_solve = dt;
+        run_steps(&mut n, 5);
+        assert!(m.borrow().substeps.iter().all(|&s| s == 4), "{longest}");
+        assert_eq!(n.world().params().time.substeps, 4);
+    }
 }
 
 #[test]

@@ -662,6 +662,7 @@ pub fn input_to_text(input: &Input) -> String {
         Input::Step => "step".into(),
         Input::Reset => "reset".into(),
         Input::SetIterations(n) => format!("iterations {n}"),
+        Input::SetSubsteps(n) => format!("substeps {n}"),
         Input::SetPublishRate(hz) => format!("points_rate {hz}"),
         Input::SetEffects(EffectRate::Substep) => "effects substep".into(),
         Input::SetEffects(EffectRate::Step) => "effects step".into(),
@@ -771,6 +772,13 @@ pub fn input_from_text(line: &str) -> Result<Input, InputTextError> {
         Some("iterations") => {
             n(2)?;
             Input::SetIterations(w[1].parse().map_err(|source| InputTextError::BadInteger {
+                line: line.into(),
+                source,
+            })?)
+        }
+        Some("substeps") => {
+            n(2)?;
+            Input::SetSubsteps(w[1].parse().map_err(|source| InputTextError::BadInteger {
                 line: line.into(),
                 source,
             })?)
@@ -1626,6 +1634,7 @@ mod tests {
             Input::Step,
             Input::Reset,
             Input::SetIterations(7),
+            Input::SetSubsteps(3),
             Input::SetPublishRate(12.5),
             Input::SetEffects(EffectRate::Step),
             Input::SetEffects(EffectRate::Substep),
@@ -1637,5 +1646,8 @@ mod tests {
         assert!(input_from_text("bogus").is_err());
         assert!(input_from_text("effects often").is_err());
         assert!(input_from_text("effects").is_err());
+        assert!(input_from_text("substeps").is_err());
+        assert!(input_from_text("substeps -1").is_err());
+        assert!(input_from_text("substeps 2 3").is_err());
     }
 }
