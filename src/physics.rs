@@ -454,6 +454,39 @@ pub fn converge_plan(quick: bool) -> Vec<Resolution> {
     plan
 }
 
+/// The rungs the real-time governor steps down through from the shipped setting (4
+/// iterations, 4 substeps), one per overrun, until it is behind at its `floor` of
+/// iterations: with `substeps` (the span [`crate::sim::governor::GovernorParams::substeps`]
+/// moves the substeps over) the substeps go first, without it only the iterations. The
+/// ladder is the [`crate::sim::governor::Governor`]'s own, driven with steps that
+/// overrun slightly, so `bench converge` measures what the governor does.
+pub fn governor_ladder(
+    substeps: Option<crate::sim::governor::Span>,
+    floor: u32,
+) -> Vec<Resolution> {
+    use crate::sim::governor::{Choice, Governor, GovernorParams};
+    use std::time::Duration;
+    let d = Resolution::default();
+    let budget = Duration::from_secs(1);
+    let mut g = Governor::new(GovernorParams {
+        substeps,
+        floor,
+        ..GovernorParams::new(budget, d.iterations)
+    });
+    let mut ladder = Vec::new();
+    loop {
+        ladder.push(Resolution {
+            iterations: g.iterations(),
+            substeps: g.substeps().unwrap_or(d.substeps),
+            ..d
+        });
+        g.observe(budget.mul_f64(0.95));
+        if g.last_choice() == Choice::Behind {
+            return ladder;
+        }
+    }
+}
+
 /// Runs every experiment at `r` (the scenes of [`column_scene`], [`jet_scene`] and
 /// [`dam_break_scene`]).
 pub fn converge_point(r: Resolution) -> Result<ConvergePoint, InvalidParam> {
@@ -537,6 +570,26 @@ mod tests {
             assert!(plan.iter().any(|r| r.spacing == 0.05));
         }
         assert_eq!(converge_plan(true).len(), 5);
+    }
+
+    #[test]
+    fn the_governors_ladder_takes_the_substeps_to_2_before_an_iteration() {
+        use crate::sim::governor::Span;
+        let rungs = |l: Vec<Resolution>| -> Vec<(u32, u32)> {
+            l.iter().map(|r| (r.iterations, r.substeps)).collect()
+        };
+        assert_eq!(
+            rungs(governor_ladder(Span::new(2, 4), 2)),
+            [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2)]
+        );
+        assert_eq!(
+            rungs(governor_ladder(Span::new(2, 4), 1)),
+            [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2), (1, 2)]
+        );
+        assert_eq!(
+            rungs(governor_ladder(None, 1)),
+            [(4, 4), (3, 4), (2, 4), (1, 4)]
+        );
     }
 
     #[test]

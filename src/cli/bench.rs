@@ -347,25 +347,71 @@ fn savings_accuracy(scene: &std::path::Path, seconds: f64) -> Result<String> {
 }
 
 fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
-    use fountain::physics::{CONVERGE_HEADER, converge_plan, converge_point, converge_row};
+    use fountain::physics::{
+        CONVERGE_HEADER, ConvergePoint, Resolution, converge_plan, converge_point, converge_row,
+        governor_ladder,
+    };
+    use fountain::sim::governor::Span;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let plan = converge_plan(args.quick);
-    let bar = progress_bar(plan.len() as u64, false);
-    let mut table = format!(
-        "Every experiment against its physical reference (docs/PHYSICS.md): the resting column's volume (0), the jets' steady apex against height + v²/2g, the dam-break front against Martin & Moyce (1952), the largest energy gain of a frame in the closed tank (≤ 0).\n\n{CONVERGE_HEADER}\n"
-    );
-    for r in plan {
+    // The governor's two ladders (substeps first, as it runs; iterations only, as it
+    // ran before), in the full study: each rung once, reusing the study's points.
+    let ladders = if args.quick {
+        Vec::new()
+    } else {
+        let time = fountain::sim::params::TimeParams {
+            substeps: Resolution::default().substeps,
+            ..Default::default()
+        };
+        use fountain::config::node::{DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP};
+        let first = format!(
+            "the substeps to 1/120 s first, then the iterations (its defaults; its floor of {DEFAULT_FLOOR} iterations keeps it off the last row)"
+        );
+        vec![
+            (
+                first,
+                governor_ladder(Span::within(DEFAULT_LONGEST_SUBSTEP, &time), 1),
+            ),
+            (
+                "the iterations only, to 1 (`longest_substep = 0`, `floor = 1`: the governor before it had a substep rung)".into(),
+                governor_ladder(None, 1),
+            ),
+        ]
+    };
+    let mut todo: Vec<Resolution> = plan.clone();
+    for r in ladders.iter().flat_map(|(_, l)| l) {
+        if !todo.contains(r) {
+            todo.push(*r);
+        }
+    }
+    let bar = progress_bar(todo.len() as u64, false);
+    let mut points: Vec<ConvergePoint> = Vec::new();
+    for r in todo {
         bar.set_message(format!(
             "{} iterations, {} substeps, spacing {}",
             r.iterations, r.substeps, r.spacing
         ));
-        let p = converge_point(r)?;
-        table += &converge_row(&p);
-        table.push('\n');
+        points.push(converge_point(r)?);
         bar.inc(1);
     }
     bar.finish_and_clear();
+    let rows = |rs: &[Resolution]| -> String {
+        (rs.iter())
+            .filter_map(|r| points.iter().find(|p| p.resolution == *r))
+            .map(|p| converge_row(p) + "\n")
+            .collect()
+    };
+    let mut table = format!(
+        "Every experiment against its physical reference (docs/PHYSICS.md): the resting column's volume (0), the jets' steady apex against height + v²/2g, the dam-break front against Martin & Moyce (1952), the largest energy gain of a frame in the closed tank (≤ 0).\n\n{CONVERGE_HEADER}\n{}",
+        rows(&plan)
+    );
+    for (name, ladder) in &ladders {
+        table += &format!(
+            "\nThe real-time governor's rungs, from the top down, {name}:\n\n{CONVERGE_HEADER}\n{}",
+            rows(ladder)
+        );
+    }
     publish_table(&args.out.join("converge.md"), &table)
 }
 
