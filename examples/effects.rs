@@ -1,8 +1,10 @@
 //! How often the velocity effects act (`time.effects`), against physics and against each
 //! other: the resting column's volume, the 6 and 10 m/s jets' apex against ballistic, the
 //! dam break against Martin & Moyce, at `substep` and at `step`, for solver settings given
-//! as `key=value` arguments (`iterations`, `substeps`). docs/SOLVER.md, "Effects once a
-//! step". `cargo run --release --example effects -- substeps=8`. With `scene=FILE` it
+//! as `key=value` arguments (`iterations`, `substeps`, `target`: `solver.target_error` in
+//! %, 0 = off), and a 0.3 m pool's volume (as shallow as the default fountain's).
+//! docs/SOLVER.md, "Effects once a step" and "Stopping at a target".
+//! `cargo run --release --example effects -- substeps=8`. With `scene=FILE` it
 //! runs that scene instead (`frames`, default 600) and compares what it shows at the two
 //! rates ([`observe`]).
 
@@ -21,8 +23,10 @@ fn main() -> anyhow::Result<()> {
     let mut scene = column_scene();
     let custom = std::env::args().any(|a| a.starts_with("scene="));
     let mut frames = 600;
+    let mut target = None;
     args::apply(&mut scene, |_, k, f| {
         match k {
+            "target" => target = (f > 0.0).then_some(f),
             "iterations" => r.iterations = f as u32,
             "substeps" => r.substeps = f as u32,
             "frames" => frames = f as u64,
@@ -44,18 +48,24 @@ fn main() -> anyhow::Result<()> {
         let at = |base: SceneParams| {
             let mut s = r.apply(&base);
             s.time.effects = rate;
+            s.solver.target_error = target;
             s
         };
         let started = std::time::Instant::now();
         let column = resting_column(at(column_scene()), 120)?;
+        let mut pool = column_scene();
+        pool.fluid.blocks[0].max[2] = 0.3;
+        pool.basin.max[2] = 1.0;
+        let pool = resting_column(at(pool), 120)?;
         let jet = |v: f32| jet_apex(at(jet_scene(v)), jet_frames(v)).map(|j| j.error());
         let (jet6, jet10) = (jet(6.0)?, jet(10.0)?);
         let dam = dam_break(at(dam_break_scene()), 200)?;
         println!(
-            "{rate:?}: {} iterations, {} substeps: volume {:+.2} %, jets {:+.2} / {:+.2} %, dam break mean {:+.2} % max {:.2} %, {:.1} s",
+            "{rate:?}: {} iterations, {} substeps, target {target:?}: volume {:+.2} % (0.3 m pool {:+.2} %), jets {:+.2} / {:+.2} %, dam break mean {:+.2} % max {:.2} %, {:.1} s",
             r.iterations,
             r.substeps,
             100.0 * column.volume_change(),
+            100.0 * pool.volume_change(),
             100.0 * jet6,
             100.0 * jet10,
             100.0 * dam.mean_deviation,

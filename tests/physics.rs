@@ -41,7 +41,8 @@ fn check_column_volume(scene: SceneParams) -> fountain::physics::ColumnResult {
     let c = resting_column(scene, 120).unwrap();
     assert!(
         c.volume_change().abs() < 0.02,
-        "the 2 m column's fill height is {:.3} m ({:+.2} %)",
+        "the {} m column's fill height is {:.3} m ({:+.2} %)",
+        c.initial,
         c.fill_height,
         100.0 * c.volume_change()
     );
@@ -214,6 +215,50 @@ fn the_effects_once_a_step_keep_the_physics() {
     let mut dam = Resolution::default().apply(&dam_break_scene());
     dam.time.effects = EffectRate::Step;
     check_dam_break(dam);
+}
+
+#[test]
+fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
+    // config/fountain.toml stops a substep's solve once the mean compression is within
+    // `solver.target_error`, with the effects once a step: the laws hold there too.
+    let shipped = fountain::config::load_scene(std::path::Path::new("config/fountain.toml"))
+        .unwrap()
+        .sim;
+    let target = shipped.solver.target_error;
+    assert!(target.is_some(), "the default fountain has no target_error");
+    let as_shipped = |scene: SceneParams| {
+        let mut s = Resolution::default().apply(&scene);
+        s.solver.target_error = target;
+        s.time.effects = shipped.time.effects;
+        s
+    };
+    for speed in [6.0, 10.0] {
+        let jet = jet_apex(as_shipped(jet_scene(speed)), jet_frames(speed)).unwrap();
+        assert!(
+            jet.error().abs() < 0.05,
+            "{speed} m/s stopped at {target:?} %: apex {:.3} m, ballistic {:.3} m",
+            jet.apex,
+            jet.ballistic
+        );
+    }
+    // A pool as shallow as the fountain's (0.3 m) meets the target early, and still
+    // keeps its volume.
+    let mut pool = column_scene();
+    pool.fluid.blocks[0].max[2] = 0.3;
+    pool.basin.max[2] = 1.0;
+    let pool = as_shipped(pool);
+    let mut world = World::new(pool.clone()).unwrap();
+    let mut early = 0;
+    for _ in 0..120 {
+        world.step();
+        early += u32::from(world.diagnostics().iterations < pool.solver.iterations);
+    }
+    assert!(early >= 60, "only {early} of 120 steps stopped early");
+    check_column_volume(pool);
+    check_column_volume(as_shipped(column_scene()));
+    // (Not the dam break: the fountain has none, and its thin spreading layer meets the
+    // target early too, which moves its front 0.2 points further ahead of Martin &
+    // Moyce, past the test's 5 % from T = 2.3: docs/SOLVER.md, "Stopping at a target".)
 }
 
 #[test]
