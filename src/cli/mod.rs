@@ -329,3 +329,12 @@ pub(super) fn progress_bar(len: u64, quiet: bool) -> ProgressBar {
     );
     bar
 }
+
+/// The substeps the governor moves over, as `run`'s and `simulate`'s log lines show
+/// them: `2..=4`, or `fixed` where the scene's count stands (the CFL limit may still add
+/// some).
+fn substep_range(g: &fountain::node::GovernorStatus) -> String {
+    g.substeps.map_or("fixed".into(), |(_, s)| {
+        format!("{}..={}", s.floor, s.ceiling)
+    })
+}

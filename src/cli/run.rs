@@ -199,7 +199,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
                 ", real time, governor on ({}..={} iterations, substeps {})",
                 g.floor,
                 g.ceiling,
-                super::simulate::substep_range(&g)
+                super::substep_range(&g)
             ),
             (true, None) => ", real time".into(),
             (false, _) => ", as fast as possible".into(),
@@ -228,7 +228,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
             g.floor,
             g.ceiling,
             g.mean_substeps(),
-            super::simulate::substep_range(g),
+            super::substep_range(g),
             g.lowered,
             g.raised,
             g.behind,

@@ -212,20 +212,12 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
             g.behind,
             args.steps,
             summary.mean_iterations(),
-            substep_range(g),
+            super::substep_range(g),
             g.mean_substeps(),
             g.lowered,
             g.raised,
         );
     }
-}
-
-/// The substeps the governor moves over, as a log line shows them: `2..=4`, or `fixed`
-/// where the scene's count stands (the CFL limit may still add some).
-pub(crate) fn substep_range(g: &fountain::node::GovernorStatus) -> String {
-    g.substeps.map_or("fixed".into(), |(_, s)| {
-        format!("{}..={}", s.floor, s.ceiling)
-    })
 }
 
 /// `--governor-longest-substep`: 0..=0.1 s.

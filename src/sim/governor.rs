@@ -10,7 +10,7 @@
 //! down to the substep floor; then fewer iterations, down to the floor. Raising climbs
 //! back the same way. Substeps go before iterations because they are the better buy:
 //! `fountain bench converge` measures 4 iterations at 2 substeps of a 1/60 s frame
-//! cheaper than 1 iteration at 4 (2.6 against 2.9 wall s) and closer to physics (a
+//! cheaper than 1 iteration at 4 (2.1 against 2.6 wall s) and closer to physics (a
 //! resting column loses 1.7 % of its volume, not 2.5 %; the jets stay within 1 % of
 //! ballistic): docs/BENCHMARKS.md, "The real-time governor". The CFL limit still adds
 //! substeps where the fastest particle needs them (`time.max_cfl`), so the rung lowers
