@@ -667,3 +667,27 @@ fn a_governed_run_recorded_to_mcap_resimulates_exactly() {
     );
     assert_eq!(report.density_checked, 16);
 }
+
+#[test]
+fn a_substep_count_the_scene_cannot_take_is_refused_and_changes_nothing() {
+    let mut scene = world().params().clone();
+    // XSPH every substep at c = 0.3 pulls 0.3 · (1/60)/(1/240) = 1.2 of the way to the
+    // neighbours' mean in a single substep of the frame: past it.
+    scene.viscosity.c = 0.3;
+    assert_eq!(scene.time.substeps, 4);
+    let clock = MockClock::default();
+    let probe = Rc::new(RefCell::new(Probe::default()));
+    let w = World::new(scene).unwrap();
+    let mut n = Node::new(w, clock, NodeOptions::default());
+    n.add_sink(Box::new(ProbeSink(probe.clone())));
+    for (k, bad) in [0, 1, 1001].into_iter().enumerate() {
+        probe.borrow_mut().queued.push(Ok(Input::SetSubsteps(bad)));
+        n.poll_inputs();
+        assert_eq!(n.world().params().time.substeps, 4, "{bad} substeps");
+        assert_eq!(n.status().rejected_inputs, k as u32 + 1, "{bad} substeps");
+    }
+    probe.borrow_mut().queued.push(Ok(Input::SetSubsteps(2)));
+    n.poll_inputs();
+    assert_eq!(n.world().params().time.substeps, 2);
+    assert_eq!(n.status().rejected_inputs, 3);
+}
