@@ -360,11 +360,11 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
     let ladders = if args.quick {
         Vec::new()
     } else {
+        use fountain::config::node::{DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP};
         let time = fountain::sim::params::TimeParams {
             substeps: Resolution::default().substeps,
             ..Default::default()
         };
-        use fountain::config::node::{DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP};
         let first = format!(
             "the substeps to 1/120 s first, then the iterations (its defaults; its floor of {DEFAULT_FLOOR} iterations keeps it off the last row)"
         );
