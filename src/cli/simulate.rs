@@ -220,15 +220,15 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
     }
 }
 
-/// `--governor-longest-substep`: 0..=0.1 s.
+/// `--governor-longest-substep`: the range the node config's `governor.longest_substep`
+/// takes.
 fn longest_substep(s: &str) -> Result<f32, String> {
+    use fountain::config::node::{LONGEST_SUBSTEPS, LONGEST_SUBSTEPS_TEXT};
     let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
-    if (0.0..=0.1).contains(&v) {
+    if LONGEST_SUBSTEPS.contains(&v) {
         Ok(v)
     } else {
-        Err(format!(
-            "{v} is not in 0..=0.1 s (0 keeps the scene's substeps)"
-        ))
+        Err(format!("{v} is not in {LONGEST_SUBSTEPS_TEXT}"))
     }
 }
 

@@ -223,6 +223,12 @@ pub struct GovernorConfig {
 /// closed tank's frame gaining energy (2 iterations: 3.4 %, and none gains).
 pub const DEFAULT_FLOOR: u32 = 2;
 
+/// The values [`GovernorConfig::longest_substep`] takes (the config file and
+/// `simulate --governor-longest-substep` check the same range), and how errors name it.
+pub const LONGEST_SUBSTEPS: std::ops::RangeInclusive<f32> = 0.0..=0.1;
+/// [`LONGEST_SUBSTEPS`] in words.
+pub const LONGEST_SUBSTEPS_TEXT: &str = "0..=0.1 s (0 keeps the scene's substeps)";
+
 /// Default [`GovernorConfig::longest_substep`]: 1/120 s, where `fountain bench converge`
 /// measures the jets within 1 % of ballistic at 4 iterations.
 pub const DEFAULT_LONGEST_SUBSTEP: f32 = 1.0 / 120.0;
@@ -390,11 +396,11 @@ impl NodeConfig {
         if !(1..=100_000).contains(&g.patience) {
             return bad("governor.patience", g.patience.to_string(), "1..=100000");
         }
-        if !(0.0..=0.1).contains(&g.longest_substep) {
+        if !LONGEST_SUBSTEPS.contains(&g.longest_substep) {
             return bad(
                 "governor.longest_substep",
                 g.longest_substep.to_string(),
-                "0..=0.1 s (0 keeps the scene's substeps)",
+                LONGEST_SUBSTEPS_TEXT,
             );
         }
         if g.enabled && !self.pacing.real_time {

@@ -468,7 +468,7 @@ impl<C: NodeClock> Node<C> {
                 floor: g.params().floor,
                 ceiling: g.params().ceiling,
                 effects: g.effects(),
-                substeps: g.substeps().zip(g.params().substeps),
+                substeps: g.substep_span(),
                 choice: g.last_choice(),
                 load: 0.0,
                 lowered: 0,
@@ -610,7 +610,7 @@ impl<C: NodeClock> Node<C> {
                             ..g.params().clone()
                         });
                         (st.iterations, st.floor, st.ceiling) = (n, floor, n);
-                        st.substeps = g.substeps().zip(g.params().substeps);
+                        st.substeps = g.substep_span();
                         format!("solver iterations = {n} (the governor's ceiling)")
                     }
                     _ => format!("solver iterations = {n}"),
@@ -794,7 +794,7 @@ impl<C: NodeClock> Node<C> {
             Choice::Hold => {}
         }
         st.effects = g.effects();
-        st.substeps = g.substeps().zip(g.params().substeps);
+        st.substeps = g.substep_span();
         // The substeps and the effects against the world's, not the governor's last: a
         // reset or a new ceiling starts the governor over at the top of its ladder. The
         // substeps go first: XSPH every substep is validated over the substep.

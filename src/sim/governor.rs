@@ -119,7 +119,8 @@ pub struct Governor {
     params: GovernorParams,
     iterations: u32,
     effects: EffectRate,
-    substeps: Option<u32>,
+    /// The substeps chosen, within [`GovernorParams::substeps`] (unused without it).
+    substeps: u32,
     slack_steps: u32,
     last: Choice,
 }
@@ -132,7 +133,7 @@ impl Governor {
         Self {
             iterations: params.ceiling.max(floor),
             effects: EffectRate::Substep,
-            substeps: params.substeps.map(|s| s.ceiling),
+            substeps: params.substeps.map_or(0, |s| s.ceiling),
             params,
             slack_steps: 0,
             last: Choice::Hold,
@@ -153,7 +154,12 @@ impl Governor {
     /// The substeps the next step starts from, where [`GovernorParams::substeps`] lets it
     /// choose; `None` where the scene's count stands.
     pub fn substeps(&self) -> Option<u32> {
-        self.substeps
+        self.substep_span().map(|(n, _)| n)
+    }
+
+    /// [`Governor::substeps`] with the span it moves them over.
+    pub fn substep_span(&self) -> Option<(u32, Span)> {
+        self.params.substeps.map(|span| (self.substeps, span))
     }
 
     /// The last choice.
@@ -184,16 +190,15 @@ impl Governor {
             let s = (n as f64 * p.overrun as f64 / load).floor() as u32;
             s.min(n - 1).max(floor)
         };
-        let substeps = p.substeps.zip(self.substeps);
         self.last = if load > p.overrun as f64 {
             self.slack_steps = 0;
             if effects_rung && self.effects == EffectRate::Substep {
                 self.effects = EffectRate::Step;
                 Choice::Lower
-            } else if let Some((span, n)) = substeps
-                && n > span.floor
+            } else if let Some(span) = p.substeps
+                && self.substeps > span.floor
             {
-                self.substeps = Some(scaled(n, span.floor));
+                self.substeps = scaled(self.substeps, span.floor);
                 Choice::Lower
             } else if self.iterations <= p.floor {
                 Choice::Behind
@@ -209,11 +214,11 @@ impl Governor {
                 self.slack_steps = 0;
                 self.iterations += 1;
                 Choice::Raise
-            } else if let Some((span, n)) = substeps
-                && n < span.ceiling
+            } else if let Some(span) = p.substeps
+                && self.substeps < span.ceiling
             {
                 self.slack_steps = 0;
-                self.substeps = Some(n + 1);
+                self.substeps += 1;
                 Choice::Raise
             } else if effects_rung && self.effects == EffectRate::Step {
                 self.slack_steps = 0;
