@@ -10,7 +10,7 @@
 
 use fountain::physics::{
     Resolution, column_scene, dam_break, dam_break_scene, jet_apex, jet_frames, jet_scene, observe,
-    resting_column,
+    resting_column, shallow_pool_scene,
 };
 use fountain::sim::SceneParams;
 use fountain::sim::params::EffectRate;
@@ -53,10 +53,7 @@ fn main() -> anyhow::Result<()> {
         };
         let started = std::time::Instant::now();
         let column = resting_column(at(column_scene()), 120)?;
-        let mut pool = column_scene();
-        pool.fluid.blocks[0].max[2] = 0.3;
-        pool.basin.max[2] = 1.0;
-        let pool = resting_column(at(pool), 120)?;
+        let pool = resting_column(at(shallow_pool_scene()), 120)?;
         let jet = |v: f32| jet_apex(at(jet_scene(v)), jet_frames(v)).map(|j| j.error());
         let (jet6, jet10) = (jet(6.0)?, jet(10.0)?);
         let dam = dam_break(at(dam_break_scene()), 200)?;

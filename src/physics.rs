@@ -65,6 +65,16 @@ pub fn column_scene() -> SceneParams {
     s
 }
 
+/// [`column_scene`] as shallow as the default fountain's pool: 0.3 m of water in a 1 m
+/// tall box, where a solve stopped at `solver.target_error` stops early.
+pub fn shallow_pool_scene() -> SceneParams {
+    let mut s = column_scene();
+    s.name = "shallow_pool".into();
+    s.fluid.blocks[0].max[2] = 0.3;
+    s.basin.max[2] = 1.0;
+    s
+}
+
 /// What a resting column measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ColumnResult {

@@ -243,10 +243,7 @@ fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
     }
     // A pool as shallow as the fountain's (0.3 m) meets the target early, and still
     // keeps its volume.
-    let mut pool = column_scene();
-    pool.fluid.blocks[0].max[2] = 0.3;
-    pool.basin.max[2] = 1.0;
-    let pool = as_shipped(pool);
+    let pool = as_shipped(fountain::physics::shallow_pool_scene());
     let mut world = World::new(pool.clone()).unwrap();
     let mut early = 0;
     for _ in 0..120 {
