@@ -1,6 +1,7 @@
 //! The resting column's churn (docs/PHYSICS.md, "What is left"): kinetic energy, median
 //! speed and volume over time, for solver settings given as `key=value` arguments
-//! (`iterations`, `substeps`, `relaxation`, `xsph`, `scorr` (0/1), `steps`, `width`), or
+//! (`iterations`, `substeps`, `relaxation`, `xsph`, `scorr` (0/1), `steps`, `width`,
+//! `sleep` (0/1), `sleep_speed`, `sleep_after`), or
 //! of another scene (`scene=FILE`, before the others; `width` then does not apply).
 //! `cargo run --release --example churn -- iterations=16`.
 
@@ -21,6 +22,9 @@ fn main() -> anyhow::Result<()> {
             "scorr" => scene.tensile.enabled = f != 0.0,
             "vort" => scene.vorticity.enabled = f != 0.0,
             "steps" => steps = f as u64,
+            "sleep" => scene.sleep.enabled = f != 0.0,
+            "sleep_speed" => scene.sleep.speed = f,
+            "sleep_after" => scene.sleep.after = f,
             "width" => {
                 scene.basin.max[0] = f;
                 scene.fluid.blocks[0].max[0] = f;
@@ -41,7 +45,12 @@ fn main() -> anyhow::Result<()> {
             let still =
                 |v: f32| speeds.iter().filter(|&&x| x < v).count() as f32 / speeds.len() as f32;
             let (s1, s5) = (100.0 * still(0.01), 100.0 * still(0.05));
-            println!("  below 0.01 m/s {s1:.0} %, below 0.05 m/s {s5:.0} %");
+            // The fastest particle: a body of water sleeps only once it is calm too.
+            let fastest = speeds.iter().fold(0.0f32, |a, &b| a.max(b));
+            let asleep = 100.0 * w.diagnostics().asleep as f32 / speeds.len() as f32;
+            println!(
+                "  below 0.01 m/s {s1:.0} %, below 0.05 m/s {s5:.0} %, fastest {fastest:.3} m/s, asleep {asleep:.0} %"
+            );
             println!(
                 "step {s:4}: KE {:8.2} J, median {:.3} m/s, volume {:+.2} %, err {:.3} %, PE {:.1}",
                 e.kinetic,

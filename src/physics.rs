@@ -407,12 +407,14 @@ pub fn frictionless_dam_break_scene() -> SceneParams {
     s
 }
 
-/// Neighbour distances: the `p`-th percentile (0..=1) of each particle's distance to its
-/// nearest neighbour, m. Clumping (tensile instability) shows as a small low percentile.
+/// Neighbour distances: the `p`-th percentile (0..=1) of each awake particle's distance
+/// to its nearest neighbour, m (a sleeping one has no list: it holds the distance it
+/// fell asleep at). Clumping (tensile instability) shows as a small low percentile.
 pub fn nearest_neighbour_percentile(world: &World, p: f64) -> f32 {
     let pos: &[Vec3A] = &world.particles().pos;
     let h = world.params().fluid.h();
     let mut d: Vec<f32> = (0..pos.len())
+        .filter(|&i| !world.is_asleep(i))
         .map(|i| {
             world
                 .neighbours(i)

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::music::MusicParams;
 use crate::sim::params::{
-    BasinParams, FluidParams, FountainParams, SolverParams, TensileParams, TimeParams,
+    BasinParams, FluidParams, FountainParams, SleepParams, SolverParams, TensileParams, TimeParams,
     ViscosityParams, VorticityParams,
 };
 use crate::sim::{InvalidParam, SceneParams};
@@ -54,6 +54,7 @@ struct SceneFile {
     vorticity: VorticityParams,
     viscosity: ViscosityParams,
     fountain: FountainParams,
+    sleep: SleepParams,
     music: MusicParams,
 }
 
@@ -78,6 +79,7 @@ impl From<SceneFile> for Scene {
                 vorticity: f.vorticity,
                 viscosity: f.viscosity,
                 fountain: f.fountain,
+                sleep: f.sleep,
             },
             music: f.music,
         }
@@ -99,6 +101,7 @@ impl From<Scene> for SceneFile {
             vorticity: p.vorticity,
             viscosity: p.viscosity,
             fountain: p.fountain,
+            sleep: p.sleep,
             music: s.music,
         }
     }

@@ -85,7 +85,8 @@ pub struct StepDiagnostics {
     /// Neighbour pairs in the last substep (each pair counted from both ends).
     pub neighbour_pairs: u64,
     /// Solver substeps the step took: `time.substeps`, or more when the CFL limit
-    /// `time.max_cfl` asked for them (0 before the first step).
+    /// `time.max_cfl` asked for them (0 before the first step, and in a step of a world
+    /// whose water all sleeps: docs/SOLVER.md, "Sleeping water").
     pub substeps: u32,
     /// Particle velocities clamped to [`speed_limit`](Self::speed_limit) during the step,
     /// summed over its substeps: nonzero only when even `time.max_substeps` could not
@@ -105,6 +106,9 @@ pub struct StepDiagnostics {
     /// a clump) count less than their rest volume `N·spacing³`, and a resting pool reads
     /// within about 1 % of it (docs/PHYSICS.md, "Diagnostics").
     pub volume: f32,
+    /// Particles asleep after the step (docs/SOLVER.md, "Sleeping water"); 0 where the
+    /// scene lets no water sleep.
+    pub asleep: u32,
     /// Wall time per stage.
     pub stages: StageTimes,
     /// Wall time of the whole step.

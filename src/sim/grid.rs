@@ -37,6 +37,16 @@ impl NeighbourBlock {
         &self.list[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
+    /// Particles in this block.
+    pub fn len(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// Whether the block lists no particle.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// Total neighbour entries in this block.
     pub fn pairs(&self) -> usize {
         self.list.len()
@@ -175,6 +185,17 @@ impl Grid {
 
     /// [`Grid::build_neighbours`] on a chosen implementation. Both give the same lists.
     pub fn build_neighbours_with(&mut self, sorted: &[Vec3A], path: Path) {
+        self.build_neighbours_skipping(sorted, path, |_| false);
+    }
+
+    /// [`Grid::build_neighbours_with`], with an empty list for every particle `i` (in
+    /// cell order) where `skip(i)`; the others' lists still hold those particles.
+    pub fn build_neighbours_skipping(
+        &mut self,
+        sorted: &[Vec3A],
+        path: Path,
+        skip: impl Fn(usize) -> bool + Sync,
+    ) {
         let n = sorted.len();
         let nblocks = n.div_ceil(BLOCK);
         self.blocks.resize_with(nblocks, NeighbourBlock::default);
@@ -199,6 +220,10 @@ impl Grid {
                     Path::Avx512(cpu) => {
                         let mut staged = None;
                         for (i, &xi) in (lo..hi).zip(&sorted[lo..hi]) {
+                            if skip(i) {
+                                block.start.push(block.list.len() as u32);
+                                continue;
+                            }
                             let key = this.sorted_keys[i];
                             if staged != Some(key) {
                                 block.stage.fill(&this.columns, &this.stencil_runs(i));
@@ -210,6 +235,10 @@ impl Grid {
                     }
                     _ => {
                         for i in lo..hi {
+                            if skip(i) {
+                                block.start.push(block.list.len() as u32);
+                                continue;
+                            }
                             let runs = this.stencil_runs(i);
                             simd::scan_runs(sorted, &runs, i, this.h2, &mut block.list);
                             block.start.push(block.list.len() as u32);

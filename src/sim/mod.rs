@@ -13,6 +13,7 @@ pub mod params;
 pub mod particles;
 pub mod quality;
 pub mod simd;
+mod sleep;
 mod solver;
 mod vorticity;
 
@@ -210,6 +211,8 @@ pub struct World {
     particles: Particles,
     scratch: Scratch,
     grid: Grid,
+    /// Which particles sleep; `None` where the scene lets no water sleep.
+    sleep: Option<sleep::Sleep>,
     pump: Pump,
     step: u64,
     substeps_done: u64,
@@ -246,12 +249,16 @@ impl World {
             speed: params.fountain.speed,
             jitter: params.fountain.jitter,
         };
+        let sleep = params.sleep.enabled.then(|| {
+            sleep::Sleep::new(&params.sleep, n, params.time.dt, params.fluid.rest_density)
+        });
         let mut world = Self {
             params,
             derived,
             particles,
             scratch: Scratch::default(),
             grid,
+            sleep,
             pump,
             step: 0,
             substeps_done: 0,
@@ -338,6 +345,7 @@ impl World {
             + u(&p.id)
             + u(&s.id_next)
             + self.grid.buffer_bytes()
+            + self.sleep.as_ref().map_or(0, sleep::Sleep::buffer_bytes)
     }
 
     /// Steps taken so far.
@@ -364,6 +372,10 @@ impl World {
     /// number) is refused and the state is unchanged.
     pub fn set_pump(&mut self, pump: Pump) -> Result<(), InvalidParam> {
         params::check_pump(pump.speed, pump.jitter)?;
+        if pump != self.pump {
+            // What the faucet's water feels changes: its island, if asleep, wakes.
+            self.wake_faucet();
+        }
         self.pump = pump;
         Ok(())
     }
@@ -397,7 +409,7 @@ impl World {
     }
 
     /// The neighbours of the particle at (cell-order) index `i`, as the last substep
-    /// listed them.
+    /// listed them (none for a particle that was asleep: it is not solved).
     pub fn neighbours(&self, i: usize) -> &[u32] {
         self.grid.neighbours(i)
     }
@@ -409,6 +421,17 @@ impl World {
             out[id as usize] = *p;
         }
         out
+    }
+
+    /// Whether the particle at (cell-order) index `i` is asleep (docs/SOLVER.md,
+    /// "Sleeping water"); never where the scene lets no water sleep.
+    pub fn is_asleep(&self, i: usize) -> bool {
+        sleep::asleep(self.asleep_view(), i)
+    }
+
+    /// Particles asleep now (after the last step, or the pump change since).
+    pub fn asleep(&self) -> u32 {
+        self.sleep.as_ref().map_or(0, sleep::Sleep::count)
     }
 
     /// The densities of the last measurement (kg/m³), in the solver's (cell) order, as

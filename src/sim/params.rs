@@ -44,6 +44,8 @@ pub struct SceneParams {
     pub viscosity: ViscosityParams,
     /// The faucet at the centre of the basin floor.
     pub fountain: FountainParams,
+    /// Water at rest stops being solved.
+    pub sleep: SleepParams,
 }
 
 impl Default for SceneParams {
@@ -60,6 +62,7 @@ impl Default for SceneParams {
             vorticity: VorticityParams::default(),
             viscosity: ViscosityParams::default(),
             fountain: FountainParams::default(),
+            sleep: SleepParams::default(),
         }
     }
 }
@@ -360,6 +363,45 @@ impl Default for FountainParams {
     }
 }
 
+/// Sleeping water (docs/SOLVER.md, "Sleeping water"): a body of water (particles joined
+/// through their neighbour lists) whose every particle has been calm (slower than
+/// `speed`, compressed by at most `error`) for `after` seconds sleeps as a whole: it is
+/// no longer predicted, listed or solved, and its positions and densities are held, at
+/// rest. It wakes as a whole when an awake particle comes within the kernel's reach of
+/// it, or when the pump changes while it holds water in the faucet. Until a body
+/// sleeps, a scene runs exactly as with sleeping off.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SleepParams {
+    /// Let water at rest sleep (default: `false`).
+    pub enabled: bool,
+    /// Speed below which a particle is calm, m/s, `0 < speed ≤ 1` (default: `0.02`).
+    pub speed: f32,
+    /// Compression above which a particle is not calm, %, `0 < error ≤ 100` (default: `1`).
+    pub error: f32,
+    /// How long a particle stays calm before it sleeps, s, `0 < after ≤ 600` (default:
+    /// `0.5`); rounded up to whole steps.
+    pub after: f32,
+}
+
+impl Default for SleepParams {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            speed: 0.02,
+            error: 1.0,
+            after: 0.5,
+        }
+    }
+}
+
+impl SleepParams {
+    /// Steps of `dt` a particle stays calm before it sleeps (at least one).
+    pub fn steps(&self, dt: f32) -> u32 {
+        ((self.after / dt).ceil() as u32).max(1)
+    }
+}
+
 /// Largest grid the neighbour search may allocate, in cells.
 pub const MAX_GRID_CELLS: u64 = 1 << 26;
 /// Most constraint iterations a substep may run.
@@ -591,12 +633,13 @@ impl SceneParams {
     }
 
     /// The same scene with every saving off: the effects every substep, every
-    /// constraint iteration run (no `target_error`). What `bench realtime` measures the
+    /// constraint iteration run (no `target_error`), no water asleep. What `bench realtime` measures the
     /// savings' accuracy against.
     pub fn full_solve(&self) -> Self {
         let mut s = self.clone();
         s.time.effects = EffectRate::Substep;
         s.solver.target_error = None;
+        s.sleep.enabled = false;
         s
     }
 

@@ -12,6 +12,7 @@ use super::grid::{BLOCK, NeighbourBlock};
 use super::params::{EffectRate, S_CORR_REFERENCE_DT, S_CORR_REFERENCE_H, XSPH_REFERENCE_DT};
 use super::simd::Sums;
 use super::simd::{self, Path};
+use super::sleep::{Sleep, asleep};
 use super::{StageTimes, StepDiagnostics, World, vorticity};
 
 /// Particles per parallel work item of the passes over the neighbour lists: a quarter
@@ -79,6 +80,13 @@ impl World {
     /// when the CFL limit `time.max_cfl` asks for them) and returns its diagnostics.
     pub fn step(&mut self) -> &StepDiagnostics {
         let start = self.clock.now();
+        if self
+            .sleep
+            .as_ref()
+            .is_some_and(|s| s.count() as usize == self.len())
+        {
+            return self.step_asleep(start);
+        }
         let mut times = StageTimes::default();
         let mut iterations = 0;
         let plan = self.plan_substeps();
@@ -92,6 +100,7 @@ impl World {
         }
         self.time += self.params.time.dt as f64;
         let t = self.clock.now();
+        self.update_sleep();
         let volume = self.grid.filled_volume(self.params.fluid.spacing);
         self.last = self.statistics(iterations, times);
         self.last.volume = volume;
@@ -99,6 +108,21 @@ impl World {
         [self.last.clamped, self.last.limited] = clamped;
         self.last.speed_limit = plan.speed_limit.unwrap_or(0.0);
         self.last.stages.commit += self.clock.now() - t;
+        self.last.step_time = self.clock.now() - start;
+        self.step += 1;
+        &self.last
+    }
+
+    /// A step of a world whose water all sleeps: nothing moves and nothing can touch it
+    /// (only a change of the pump wakes it), so only the clock advances; the diagnostics
+    /// are the last step's, at this step.
+    fn step_asleep(&mut self, start: std::time::Duration) -> &StepDiagnostics {
+        self.time += self.params.time.dt as f64;
+        self.last.step = self.step;
+        self.last.time = self.time;
+        self.last.iterations = 0;
+        self.last.substeps = 0;
+        self.last.stages = StageTimes::default();
         self.last.step_time = self.clock.now() - start;
         self.step += 1;
         &self.last
@@ -258,20 +282,30 @@ impl World {
     }
 
     /// Explicit Euler: gravity (or the pump inside the faucet), `x* = x + dt·v`, and the
-    /// walls.
+    /// walls. A sleeping particle stays where it is, at rest. A stopped pump (no speed,
+    /// no jitter) drives nothing: the water over it is pool water. (Held at 0 m/s, it
+    /// stood still against gravity inside the pool it was part of, and a pool with its
+    /// pump off never came to rest: docs/SOLVER.md, "Sleeping water".)
     fn predict(&mut self) {
         let d = self.derived;
         let (seed, substep, pump) = (self.params.seed, self.substeps_done, self.pump);
+        let faucet = d.faucet.filter(|_| pump.speed + pump.jitter > 0.0);
+        let sleeping = self.sleep.as_ref().map(Sleep::view);
         let p = &mut self.particles;
         self.scratch
             .pred
             .par_iter_mut()
             .zip(p.vel.par_iter_mut())
             .zip(p.pos.par_iter().zip(p.id.par_iter()))
+            .enumerate()
             .with_min_len(BLOCK)
-            .for_each(|((pred, v), (&x, &id))| {
+            .for_each(|(i, ((pred, v), (&x, &id)))| {
+                if asleep(sleeping, i) {
+                    *pred = x;
+                    return;
+                }
                 let mut vel = *v + d.dt * d.gravity;
-                if let Some(f) = &d.faucet
+                if let Some(f) = faucet
                     && f.contains(x)
                 {
                     let speed = pump.speed + pump.jitter * unit_random(seed, substep, id);
@@ -282,7 +316,8 @@ impl World {
             });
     }
 
-    /// Sorts the particles by cell, reorders every array to match, and lists neighbours.
+    /// Sorts the particles by cell, reorders every array to match, and lists neighbours
+    /// (none for a sleeper: it is not solved).
     fn find_neighbours(&mut self) {
         let perm = self.grid.sort(&self.scratch.pred);
         let p = &mut self.particles;
@@ -295,8 +330,15 @@ impl World {
         std::mem::swap(&mut p.vel, &mut s.vel_next);
         gather(perm, &p.id, &mut s.id_next);
         std::mem::swap(&mut p.id, &mut s.id_next);
-        self.grid
-            .build_neighbours_with(&self.scratch.pred, self.derived.path);
+        match &mut self.sleep {
+            Some(sleep) => {
+                sleep.reorder(perm, &mut s.density);
+                let view = sleep.view();
+                self.grid
+                    .build_neighbours_skipping(&s.pred, self.derived.path, |i| view.at(i));
+            }
+            None => self.grid.build_neighbours_with(&s.pred, self.derived.path),
+        }
     }
 
     /// The density constraint, iterated; returns how many iterations ran.
@@ -399,6 +441,7 @@ impl World {
         // The kernels' constants are factored out of the sums (see `LambdaSums`).
         let grad_scale = d.volume * k.spiky_grad_coefficient();
         let walls = d.walls;
+        let sleeping = self.sleep.as_ref().map(Sleep::view);
         let s = &mut self.scratch;
         let pred = &s.pred;
         let items = s
@@ -414,6 +457,13 @@ impl World {
                     lambda.iter_mut().zip(density).zip(wall_grad).enumerate()
                 {
                     let i = first + n;
+                    if asleep(sleeping, i) {
+                        // Asleep: matter an awake particle that touches it pushes
+                        // off with its own multiplier, as off the walls, in the one
+                        // step before its island wakes; its density held.
+                        *lambda = 0.0;
+                        continue;
+                    }
                     let x = pred[i];
                     let sums = sums.lambda(pred, i, block.of(at + n), k.h, k.h2);
                     let mut rho = d.fluid_density(sums.w);
@@ -451,9 +501,14 @@ impl World {
         let corr = self.correction();
         let n = self.params.tensile.n;
         let scale = step * d.volume * d.kernels.spiky_grad_coefficient();
+        let sleeping = self.sleep.as_ref().map(Sleep::view);
         let s = &mut self.scratch;
         let (pred, lambda, wall_grad) = (&s.pred, &s.lambda, &s.wall_grad);
         per_particle(self.grid.blocks(), &mut s.pred_next, |i, nbrs, out| {
+            if asleep(sleeping, i) {
+                *out = pred[i];
+                return;
+            }
             let dp = sums.correction::<TENSILE>(pred, lambda, i, nbrs, &corr, n);
             *out = d
                 .basin
@@ -528,6 +583,7 @@ impl World {
         let scale = d.volume * k.spiky_grad_coefficient();
         let c = self.xsph_coefficient(dt);
         let (rho0, walls) = (self.params.fluid.rest_density, d.walls);
+        let sleeping = self.sleep.as_ref().map(Sleep::view);
         let s = &mut self.scratch;
         let blocks = self.grid.blocks();
         let (pred, vel) = (&s.pred, &self.particles.vel);
@@ -546,6 +602,14 @@ impl World {
             |first, block, at, ((omega, len), (dv, rho))| {
                 for n in 0..omega.len() {
                     let (i, nbrs) = (first + n, block.of(at + n));
+                    if asleep(sleeping, i) {
+                        // Asleep: no curl, no change, its density held.
+                        (omega[n], len[n]) = (Vec3A::ZERO, 0.0);
+                        if XSPH {
+                            dv[n] = Vec3A::ZERO;
+                        }
+                        continue;
+                    }
                     let sums = sums.curl::<XSPH>(pred, vel, i, nbrs, k.h, k.h2);
                     omega[n] = scale * sums.omega;
                     len[n] = omega[n].length();
@@ -558,6 +622,10 @@ impl World {
         );
         let (omega, omega_len, xsph) = (&s.omega, &s.omega_len, &s.xsph);
         per_particle(blocks, &mut s.vel_next, |i, nbrs, v| {
+            if asleep(sleeping, i) {
+                *v = Vec3A::ZERO;
+                return;
+            }
             let sum = sums.eta(pred, omega_len, i, nbrs, k.h, k.h2);
             let mut vi = vel[i];
             if XSPH {
@@ -584,6 +652,7 @@ impl World {
         let k = d.kernels;
         let c = self.xsph_coefficient(dt);
         let (rho0, walls) = (self.params.fluid.rest_density, d.walls);
+        let sleeping = self.sleep.as_ref().map(Sleep::view);
         let s = &mut self.scratch;
         let (pred, vel) = (&s.pred, &self.particles.vel);
         per_particle2(
@@ -591,6 +660,10 @@ impl World {
             &mut s.vel_next,
             &mut s.density,
             |i, nbrs, v, rho| {
+                if asleep(sleeping, i) {
+                    *v = Vec3A::ZERO;
+                    return;
+                }
                 let (dv, w) = sums.xsph(pred, vel, i, nbrs, k.h, k.h2);
                 *v = vel[i] + c * dv;
                 *rho = d.fluid_density(w) + rho0 * walls.density(pred[i]);
@@ -605,7 +678,11 @@ impl World {
         let s = &mut self.scratch;
         let pred = &s.pred;
         let rho0 = self.params.fluid.rest_density;
+        let sleeping = self.sleep.as_ref().map(Sleep::view);
         per_particle(self.grid.blocks(), &mut s.density, |i, nbrs, rho| {
+            if asleep(sleeping, i) {
+                return;
+            }
             *rho = density_at(&d.kernels, d.mass, pred, i, nbrs) + rho0 * d.walls.density(pred[i]);
         });
     }
@@ -670,6 +747,7 @@ impl World {
             speed_limit: 0.0,
             signed_error: 100.0 * mean(sum_signed),
             volume: 0.0,
+            asleep: self.sleep.as_ref().map_or(0, Sleep::count),
             stages,
             step_time: Default::default(),
         }
@@ -707,7 +785,7 @@ fn mean_error(density: &[f32], rho0: f32) -> f32 {
 }
 
 /// `out[k] = src[perm[k]]`.
-fn gather<T: Copy + Send + Sync>(perm: &[u32], src: &[T], out: &mut [T]) {
+pub(super) fn gather<T: Copy + Send + Sync>(perm: &[u32], src: &[T], out: &mut [T]) {
     out.par_iter_mut()
         .zip(perm.par_iter())
         .with_min_len(4096)
