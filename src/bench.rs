@@ -77,6 +77,9 @@ pub struct RealtimeRun {
     pub rss: [u64; 3],
     /// Bytes the solver's own buffers held after the run ([`World::buffer_bytes`]).
     pub buffers: usize,
+    /// The mean share of particles awake over the published frames (1 where the scene
+    /// lets no water sleep).
+    pub awake: f64,
 }
 
 impl RealtimeRun {
@@ -91,7 +94,7 @@ impl RealtimeRun {
     }
 
     /// The Markdown header of [`RealtimeRun::row`].
-    pub const HEADER: &'static str = "| scene | particles | steps | real-time factor | frames/s | share of the loop: solver stages (solve / neighbours / vorticity+XSPH / other) | share of the loop: sinks (ms per frame) | memory per particle: the world built / after the run (the sinks', the solver's buffers), of which the solver's buffers |\n|---|---|---|---|---|---|---|---|";
+    pub const HEADER: &'static str = "| scene | particles | steps | real-time factor | frames/s | particles awake (mean) | share of the loop: solver stages (solve / neighbours / vorticity+XSPH / other) | share of the loop: sinks (ms per frame) | memory per particle: the world built / after the run (the sinks', the solver's buffers), of which the solver's buffers |\n|---|---|---|---|---|---|---|---|---|";
 
     /// One Markdown row.
     pub fn row(&self) -> String {
@@ -126,12 +129,13 @@ impl RealtimeRun {
             None => sinks,
         };
         format!(
-            "| {} | {} | {} | {:.2} | {:.1} | {:.0} % ({:.0} / {:.0} / {:.0} / {:.0}) | {} | {:.0} B / {:.0} B, {:.0} B |",
+            "| {} | {} | {} | {:.2} | {:.1} | {:.1} % | {:.0} % ({:.0} / {:.0} / {:.0} / {:.0}) | {} | {:.0} B / {:.0} B, {:.0} B |",
             self.scene,
             self.particles,
             self.steps,
             self.real_time_factor(),
             self.frames_per_second(),
+            100.0 * self.awake,
             share(s.total()),
             share(s.solve),
             share(s.neighbours),
@@ -157,6 +161,9 @@ pub fn savings_row(scene: &SceneParams, with: &Observables, full: &Observables) 
     }
     if let Some(e) = scene.solver.target_error {
         savings.push(format!("target_error {e} %"));
+    }
+    if scene.sleep.enabled {
+        savings.push("sleeping water".to_string());
     }
     let savings = if savings.is_empty() {
         "none (the full solve)".to_string()
@@ -244,14 +251,25 @@ impl Sink for TimedSink {
 }
 
 /// Sums the stage times of every frame the node publishes.
-struct StageSum(Arc<Mutex<StageTimes>>);
+struct StageSum(Arc<Mutex<(StageTimes, Awake)>>);
+
+/// The share of particles awake, summed over frames.
+#[derive(Clone, Copy, Debug, Default)]
+struct Awake {
+    sum: f64,
+    frames: u64,
+}
 
 impl Sink for StageSum {
     fn name(&self) -> &'static str {
         "stages"
     }
     fn publish(&mut self, frame: &Frame, _: &Status) -> Result<(), SinkError> {
-        *self.0.lock().expect("bench stages") += &frame.diagnostics.stages;
+        let d = &frame.diagnostics;
+        let mut sums = self.0.lock().expect("bench stages");
+        sums.0 += &d.stages;
+        sums.1.sum += 1.0 - d.asleep as f64 / d.particles.max(1) as f64;
+        sums.1.frames += 1;
         Ok(())
     }
 }
@@ -289,7 +307,7 @@ pub fn realtime(
         node.add_sink(Box::new(timed));
         timers.push((name, spent));
     }
-    let stages = Arc::new(Mutex::new(StageTimes::default()));
+    let stages = Arc::new(Mutex::new((StageTimes::default(), Awake::default())));
     node.add_sink(Box::new(StageSum(stages.clone())));
     let start = Instant::now();
     let errors = node.run(&AtomicBool::new(false));
@@ -299,7 +317,9 @@ pub fn realtime(
     }
     run.steps = node.status().steps_taken;
     run.sim_seconds = node.world().time();
-    run.stages = *stages.lock().expect("bench stages");
+    let (times, awake) = *stages.lock().expect("bench stages");
+    run.stages = times;
+    run.awake = awake.sum / awake.frames.max(1) as f64;
     run.sinks = timers
         .into_iter()
         .map(|(name, spent)| (name, *spent.lock().expect("bench timer")))

@@ -19,10 +19,14 @@ pub struct OutputError {
     pub source: std::io::Error,
 }
 
-/// The columns of a diagnostics CSV, in order: [`CSV_HEADER_V1`], then the signed density
-/// error (%), the filled volume (m³), the substeps, and the CFL limit's clamped velocities
-/// and cut displacements of the step.
-pub const CSV_HEADER: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,signed_error,volume,substeps,clamped,limited";
+/// The columns of a diagnostics CSV, in order: [`CSV_HEADER_V2`], then the particles
+/// asleep after the step.
+pub const CSV_HEADER: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,signed_error,volume,substeps,clamped,limited,asleep";
+
+/// The columns before sleeping water (still read by `fountain plot`): [`CSV_HEADER_V1`],
+/// then the signed density error (%), the filled volume (m³), the substeps, and the CFL
+/// limit's clamped velocities and cut displacements of the step.
+pub const CSV_HEADER_V2: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,signed_error,volume,substeps,clamped,limited";
 
 /// The columns the first release wrote (still read by `fountain plot`).
 pub const CSV_HEADER_V1: &str = "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms";
@@ -63,7 +67,7 @@ impl DiagnosticsCsv {
     /// Appends the row of one step.
     pub fn row(&mut self, d: &StepDiagnostics) -> Result<(), OutputError> {
         self.write(format_args!(
-            "{},{:.6},{},{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{}\n",
+            "{},{:.6},{},{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{}\n",
             d.step,
             d.time,
             d.particles,
@@ -81,6 +85,7 @@ impl DiagnosticsCsv {
             d.substeps,
             d.clamped,
             d.limited,
+            d.asleep,
         ))
     }
 

@@ -48,12 +48,12 @@ fn simulate_writes_the_documented_csv_and_positions() {
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(
         lines[0],
-        "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,signed_error,volume,substeps,clamped,limited"
+        "step,time,particles,mean_density,max_density,mean_error,max_error,iterations,max_speed,kinetic_energy,pump_speed,step_ms,signed_error,volume,substeps,clamped,limited,asleep"
     );
     assert_eq!(lines.len(), 6);
     for (k, line) in lines[1..].iter().enumerate() {
         let cols: Vec<&str> = line.split(',').collect();
-        assert_eq!(cols.len(), 17, "{line}");
+        assert_eq!(cols.len(), 18, "{line}");
         assert_eq!(cols[0], k.to_string());
         let time: f64 = cols[1].parse().unwrap();
         assert!((time - (k + 1) as f64 / 60.0).abs() < 1e-5, "{line}");

@@ -127,6 +127,7 @@ fn density_diagnostics_encodes_in_msg_order() {
         volume: 16.0,
         substeps: 17,
         health: 2,
+        asleep_count: 18,
     };
     let b = msgs::encode(&m).unwrap();
     let mut want = msgs::CDR_LE_HEADER.to_vec();
@@ -151,6 +152,13 @@ fn density_diagnostics_encodes_in_msg_order() {
     }
     want.extend(17u32.to_le_bytes());
     want.push(2);
+    // Before sleeping water the message ended here.
+    let before_sleep = want.clone();
+    // CDR aligns the u32 to 4 bytes from the end of the encapsulation header.
+    while !(want.len() - msgs::CDR_LE_HEADER.len()).is_multiple_of(4) {
+        want.push(0);
+    }
+    want.extend(18u32.to_le_bytes());
     assert_eq!(b, want);
     assert_eq!(msgs::decode::<DensityDiagnostics>(&b).unwrap(), m);
     let old = msgs::decode::<DensityDiagnostics>(&first_release).unwrap();
@@ -161,6 +169,14 @@ fn density_diagnostics_encodes_in_msg_order() {
             volume: 0.0,
             substeps: 0,
             health: 0,
+            asleep_count: 0,
+            ..m.clone()
+        }
+    );
+    assert_eq!(
+        msgs::decode::<DensityDiagnostics>(&before_sleep).unwrap(),
+        DensityDiagnostics {
+            asleep_count: 0,
             ..m.clone()
         }
     );

@@ -42,3 +42,9 @@ uint8 HEALTH_OK=0
 uint8 HEALTH_WARN=1
 uint8 HEALTH_ERROR=2
 uint8 health
+
+# Added with sleeping water (readers of older recordings see it as 0):
+# Particles asleep after the step: bodies of water at rest, held and not solved until an
+# awake particle comes within reach or the pump changes (docs/SOLVER.md, "Sleeping water");
+# 0 where the scene lets no water sleep.
+uint32 asleep_count

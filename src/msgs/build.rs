@@ -205,6 +205,7 @@ pub fn diagnostics_message(
             kv("substeps", d.substeps.to_string()),
             kv("clamped", d.clamped.to_string()),
             kv("limited", d.limited.to_string()),
+            kv("asleep", d.asleep.to_string()),
         ],
     };
     let behind = status.real_time && status.real_time_factor < warn_below_rtf;

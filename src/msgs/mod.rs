@@ -240,6 +240,8 @@ pub struct DensityDiagnostics {
     pub substeps: u32,
     /// [`DensityDiagnostics::HEALTH_OK`], `HEALTH_WARN` or `HEALTH_ERROR`.
     pub health: u8,
+    /// Particles asleep after the step.
+    pub asleep_count: u32,
 }
 
 impl DensityDiagnostics {
@@ -283,6 +285,7 @@ impl<'de> Deserialize<'de> for DensityDiagnostics {
             "volume",
             "substeps",
             "health",
+            "asleep_count",
         ];
         /// Fields every version has.
         const FIRST: usize = 13;
@@ -329,6 +332,7 @@ impl<'de> Deserialize<'de> for DensityDiagnostics {
                 later!(volume);
                 later!(substeps);
                 later!(health);
+                later!(asleep_count);
                 Ok(m)
             }
         }
@@ -362,6 +366,7 @@ impl From<&crate::sim::StepDiagnostics> for DensityDiagnostics {
             volume: d.volume,
             substeps: d.substeps,
             health: health_code(d.health().0),
+            asleep_count: d.asleep,
         }
     }
 }
@@ -386,6 +391,7 @@ impl From<&DensityDiagnostics> for crate::sim::StepDiagnostics {
             signed_error: d.signed_error,
             volume: d.volume,
             substeps: d.substeps,
+            asleep: d.asleep_count,
             ..Default::default()
         }
     }

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use super::DiagnosticsSeries;
-use crate::offline::{CSV_HEADER, CSV_HEADER_V1};
+use crate::offline::{CSV_HEADER, CSV_HEADER_V1, CSV_HEADER_V2};
 use crate::sim::StepDiagnostics;
 
 /// Why a diagnostics CSV could not be read.
@@ -60,7 +60,7 @@ pub fn read_csv(path: impl AsRef<Path>, rest_density: f32) -> Result<Diagnostics
 }
 
 /// Parses the text of a diagnostics CSV; `path` only names it in errors. The header must
-/// be exactly [`CSV_HEADER`] (or the first release's [`CSV_HEADER_V1`]); every row must
+/// be exactly [`CSV_HEADER`] (or an older [`CSV_HEADER_V2`] or [`CSV_HEADER_V1`]); every row must
 /// have its columns, whole numbers where the
 /// writer writes them (step, particles, iterations) and finite numbers elsewhere. Line
 /// ends may be `\n` or `\r\n`; one final newline is expected, blank lines are not.
@@ -71,7 +71,7 @@ pub fn parse_csv(
 ) -> Result<DiagnosticsSeries, CsvError> {
     let mut lines = text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l));
     let header = lines.next().unwrap_or("");
-    if header != CSV_HEADER && header != CSV_HEADER_V1 {
+    if ![CSV_HEADER, CSV_HEADER_V2, CSV_HEADER_V1].contains(&header) {
         return Err(CsvError::Header {
             path: path.into(),
             expected: CSV_HEADER,
@@ -152,6 +152,9 @@ pub fn parse_csv(
             row.clamped = narrow(15)?;
             row.limited = narrow(16)?;
         }
+        if columns > 17 {
+            row.asleep = narrow(17)?;
+        }
         rows.push(row);
     }
     if rows.is_empty() {
@@ -168,16 +171,29 @@ mod tests {
         parse_csv(text, Path::new("d.csv"), 1000.0)
     }
 
-    const ROW: &str = "3,0.066667,2600,990.5,1020,0.5,2,4,1.5,10.25,5,1.2500,-0.8,2.59,4,0,0";
+    const ROW: &str = "3,0.066667,2600,990.5,1020,0.5,2,4,1.5,10.25,5,1.2500,-0.8,2.59,4,0,0,7";
+    const ROW_V2: &str = "3,0.066667,2600,990.5,1020,0.5,2,4,1.5,10.25,5,1.2500,-0.8,2.59,4,0,0";
     const ROW_V1: &str = "3,0.066667,2600,990.5,1020,0.5,2,4,1.5,10.25,5,1.2500";
 
     #[test]
     fn a_first_release_file_still_parses() {
         let s = parse(&format!("{CSV_HEADER_V1}\n{ROW_V1}\n")).unwrap();
         assert_eq!(s.rows[0].mean_density, 990.5);
-        // Its rows have 12 columns, not the 17 of today's header.
+        // Its rows have 12 columns, not the 18 of today's header.
         assert!(parse(&format!("{CSV_HEADER}\n{ROW_V1}\n")).is_err());
         assert!(parse(&format!("{CSV_HEADER_V1}\n{ROW}\n")).is_err());
+    }
+
+    #[test]
+    fn a_file_from_before_sleeping_water_still_parses() {
+        let s = parse(&format!("{CSV_HEADER_V2}\n{ROW_V2}\n")).unwrap();
+        let r = s.rows[0];
+        assert_eq!(
+            (r.signed_error, r.volume, r.substeps, r.asleep),
+            (-0.8, 2.59, 4, 0)
+        );
+        assert!(parse(&format!("{CSV_HEADER}\n{ROW_V2}\n")).is_err());
+        assert!(parse(&format!("{CSV_HEADER_V2}\n{ROW}\n")).is_err());
     }
 
     #[test]
@@ -195,6 +211,7 @@ mod tests {
             (0.066667, 10.25, Duration::from_micros(1250))
         );
         assert_eq!((r.signed_error, r.volume, r.substeps), (-0.8, 2.59, 4));
+        assert_eq!(r.asleep, 7);
         assert_eq!(s.rest_density, 1000.0);
         // No final newline is fine too.
         assert_eq!(
@@ -211,7 +228,7 @@ mod tests {
             (&format!("{CSV_HEADER}\n"), "no diagnostics rows"),
             (
                 &format!("{CSV_HEADER}\n{ROW}\n1,2,3\n"),
-                "line 3: expected 17 columns",
+                "line 3: expected 18 columns",
             ),
             (
                 &format!("{CSV_HEADER}\n{ROW}\n\n{ROW}\n"),

@@ -126,8 +126,9 @@ pub struct Density {
     pub substeps: u32,
     /// 0 = OK, 1 = WARN, 2 = ERROR (a blow-up), as `DensityDiagnostics.health`.
     pub health: u32,
-    /// Zero.
-    pub reserved: u32,
+    /// Particles asleep after the step, as `DensityDiagnostics.asleep_count` (the word
+    /// was reserved, zero, before sleeping water: the layout is the same).
+    pub asleep_count: u32,
 }
 
 /// User header of every `pump` and `note` sample (layout 2; 16 bytes). A service opened
@@ -213,7 +214,7 @@ impl From<&DensityDiagnostics> for Density {
             volume: d.volume,
             substeps: d.substeps,
             health: u32::from(d.health),
-            reserved: 0,
+            asleep_count: d.asleep_count,
         }
     }
 }

@@ -68,7 +68,7 @@ class Density(ctypes.Structure):
         ("volume", ctypes.c_float),
         ("substeps", ctypes.c_uint32),
         ("health", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("asleep_count", ctypes.c_uint32),
     ]
 
     @staticmethod
