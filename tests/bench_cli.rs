@@ -238,7 +238,7 @@ fn realtime_reports_the_node_loop_with_both_transports_publishing() {
         "{table}"
     );
     let row = cells.join(" | ");
-    assert_eq!(cells.len(), 8, "{row}");
+    assert_eq!(cells.len(), 9, "{row}");
     // 0.5 s at 60 Hz.
     assert_eq!(cells[2], "30", "{row}");
     let rtf: f64 = cells[3].parse().unwrap();
@@ -248,11 +248,13 @@ fn realtime_reports_the_node_loop_with_both_transports_publishing() {
     assert!((fps / (60.0 * rtf) - 1.0).abs() < 0.05, "{row}");
     // Both sinks were timed, and they published (a sink's time is not zero).
     for sink in ["ros2", "iox2"] {
-        assert!(cells[6].contains(sink), "{row}");
+        assert!(cells[7].contains(sink), "{row}");
     }
-    assert!(!cells[6].contains("(0.00 ms)"), "{row}");
+    assert!(!cells[7].contains("(0.00 ms)"), "{row}");
+    // small.toml lets no water sleep: all of it is awake.
+    assert_eq!(cells[5], "100.0 %", "{row}");
     // The memory column ends with the solver's own buffers per particle.
-    let buffers: f64 = cells[7]
+    let buffers: f64 = cells[8]
         .rsplit(", ")
         .next()
         .and_then(|b| b.strip_suffix(" B"))
@@ -335,7 +337,7 @@ fn realtime_with_a_web_client_counts_the_frames_the_page_would_get() {
     let rtf: f64 = cells[3].parse().unwrap();
     // "a web client received F frames/s": the web view sends at 30 simulated Hz, so at
     // most 30 × the real-time factor, and the reader got some of them.
-    let f: f64 = cells[6]
+    let f: f64 = cells[7]
         .split("a web client received ")
         .nth(1)
         .and_then(|t| t.split(' ').next())

@@ -528,7 +528,7 @@ fn broken_plot_inputs_get_clear_errors_and_no_output() {
         "header.csv, line 1: not a fountain diagnostics CSV",
     );
     let mut lines: Vec<&str> = good.lines().collect();
-    lines[2] = "1,0.03,2600,garbage,1,1,1,4,1,1,5,1,-1,0.3,4,0,0";
+    lines[2] = "1,0.03,2600,garbage,1,1,1,4,1,1,5,1,-1,0.3,4,0,0,0";
     let garbage = write("garbage.csv", &(lines.join("\n") + "\n"));
     fails_with(
         &["plot", "--diagnostics", s(&garbage), "-o", o],
@@ -537,7 +537,7 @@ fn broken_plot_inputs_get_clear_errors_and_no_output() {
     let short = write("short.csv", &format!("{}3,0.05\n", good));
     fails_with(
         &["plot", "--diagnostics", s(&short), "-o", o],
-        "short.csv, line 5: expected 17 columns",
+        "short.csv, line 5: expected 18 columns",
     );
     let empty = write("empty.csv", "");
     fails_with(&["plot", "--diagnostics", s(&empty), "-o", o], "line 1");

@@ -139,7 +139,11 @@ fn out_of_range_values_name_the_key_and_the_range() {
         ),
         ("[sleep]\nspeed = 0.0\n", "sleep.speed", "0 < speed ≤ 1 m/s"),
         ("[sleep]\nspeed = nan\n", "sleep.speed", "0 < speed ≤ 1 m/s"),
-        ("[sleep]\nerror = 200.0\n", "sleep.error", "0 < error ≤ 100 %"),
+        (
+            "[sleep]\nerror = 200.0\n",
+            "sleep.error",
+            "0 < error ≤ 100 %",
+        ),
         ("[sleep]\nafter = 0.0\n", "sleep.after", "0 < after ≤ 600 s"),
         ("[sleep]\nafter = inf\n", "sleep.after", "0 < after ≤ 600 s"),
     ];

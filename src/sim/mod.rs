@@ -408,8 +408,9 @@ impl World {
         Ok(())
     }
 
-    /// The neighbours of the particle at (cell-order) index `i`, as the last substep
-    /// listed them (none for a particle that was asleep: it is not solved).
+    /// The neighbours of the particle at (cell-order) index `i`, as the last substep that
+    /// ran listed them (none for a particle that was asleep then: it is not solved; a
+    /// world whose water all sleeps runs no substep).
     pub fn neighbours(&self, i: usize) -> &[u32] {
         self.grid.neighbours(i)
     }

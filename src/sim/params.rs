@@ -624,6 +624,26 @@ impl SceneParams {
             e.key = format!("fountain.{}", e.key);
             e
         })?;
+
+        let sl = &self.sleep;
+        check(
+            "sleep.speed",
+            sl.speed,
+            sl.speed > 0.0 && sl.speed <= 1.0,
+            "0 < speed ≤ 1 m/s",
+        )?;
+        check(
+            "sleep.error",
+            sl.error,
+            sl.error > 0.0 && sl.error <= 100.0,
+            "0 < error ≤ 100 %",
+        )?;
+        check(
+            "sleep.after",
+            sl.after,
+            sl.after > 0.0 && sl.after <= 600.0,
+            "0 < after ≤ 600 s",
+        )?;
         super::budget::check(self).map_err(|e| InvalidParam {
             key: "fluid.blocks".into(),
             value: format!("{} blocks", self.fluid.blocks.len()),

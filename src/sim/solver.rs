@@ -80,10 +80,11 @@ impl World {
     /// when the CFL limit `time.max_cfl` asks for them) and returns its diagnostics.
     pub fn step(&mut self) -> &StepDiagnostics {
         let start = self.clock.now();
-        if self
-            .sleep
-            .as_ref()
-            .is_some_and(|s| s.count() as usize == self.len())
+        if !self.is_empty()
+            && self
+                .sleep
+                .as_ref()
+                .is_some_and(|s| s.count() as usize == self.len())
         {
             return self.step_asleep(start);
         }
@@ -122,6 +123,7 @@ impl World {
         self.last.time = self.time;
         self.last.iterations = 0;
         self.last.substeps = 0;
+        self.last.neighbour_pairs = 0;
         self.last.stages = StageTimes::default();
         self.last.step_time = self.clock.now() - start;
         self.step += 1;
