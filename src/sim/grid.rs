@@ -37,16 +37,6 @@ impl NeighbourBlock {
         &self.list[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
-    /// Particles in this block.
-    pub fn len(&self) -> usize {
-        self.start.len().saturating_sub(1)
-    }
-
-    /// Whether the block lists no particle.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
     /// Total neighbour entries in this block.
     pub fn pairs(&self) -> usize {
         self.list.len()

@@ -36,7 +36,8 @@ const AWAKE: u32 = u32::MAX;
 pub(super) struct Sleep {
     /// Steps each awake particle has been calm, up to `after`.
     calm: Vec<u32>,
-    /// The island each particle sleeps in (the smallest particle id in it), or [`AWAKE`].
+    /// The island each particle sleeps in (named by the id of one of its particles), or
+    /// [`AWAKE`].
     island: Vec<u32>,
     /// Reorder buffer for `calm` and `island`.
     next: Vec<u32>,
@@ -47,8 +48,6 @@ pub(super) struct Sleep {
     /// Whether each ready particle has a neighbour that is not ready; then, per
     /// union-find root, whether its set has one.
     restless: Vec<bool>,
-    /// Per union-find root: the smallest particle id of its set.
-    label: Vec<u32>,
     /// Islands to wake, by label (a particle id).
     wake: Vec<AtomicBool>,
     /// Particles asleep.
@@ -92,7 +91,6 @@ impl Sleep {
             held_next: vec![0.0; n],
             parent: vec![0; n],
             restless: vec![false; n],
-            label: vec![0; n],
             wake: (0..n).map(|_| AtomicBool::new(false)).collect(),
             asleep: 0,
             after: p.steps(dt),
@@ -119,7 +117,6 @@ impl Sleep {
             + u(&self.island)
             + u(&self.next)
             + u(&self.parent)
-            + u(&self.label)
             + 4 * self.held_next.capacity()
             + self.restless.capacity()
             + self.wake.capacity()
@@ -197,7 +194,7 @@ impl World {
         let Some(sleep) = self.sleep.as_mut() else {
             return;
         };
-        let blocks = self.grid.blocks();
+        let grid = &self.grid;
         let (vel, density, id) = (
             &self.particles.vel,
             &self.scratch.density,
@@ -207,19 +204,18 @@ impl World {
         // name its island).
         if sleep.asleep > 0 {
             let (island, wake) = (&sleep.island, &sleep.wake);
-            blocks.par_iter().enumerate().for_each(|(b, block)| {
-                let first = b * BLOCK;
-                for k in 0..block.len() {
-                    if island[first + k] == AWAKE {
-                        for &j in block.of(k) {
-                            let isl = island[j as usize];
-                            if isl != AWAKE {
-                                wake[isl as usize].store(true, Ordering::Relaxed);
-                            }
+            (0..island.len())
+                .into_par_iter()
+                .with_min_len(BLOCK)
+                .filter(|&i| island[i] == AWAKE)
+                .for_each(|i| {
+                    for &j in grid.neighbours(i) {
+                        let isl = island[j as usize];
+                        if isl != AWAKE {
+                            wake[isl as usize].store(true, Ordering::Relaxed);
                         }
                     }
-                }
-            });
+                });
             sleep.wake_marked();
         }
         // Calm steps of the awake particles.
@@ -247,51 +243,41 @@ impl World {
         // has no neighbour that is not ready (on a path from it to one, the last ready
         // particle would have one), so only the ready particles are joined, and the
         // cost follows the water that is nearly at rest. The sets are joined in (cell)
-        // order on one thread, so the roots are the same at any thread count; an island
-        // is named by its smallest particle id.
+        // order on one thread, each root the smallest index of its set, so the roots are
+        // the same at any thread count; an island is named by its root's particle id,
+        // which the cell sort does not change.
         let n = sleep.calm.len();
         let (calm, island) = (&sleep.calm, &mut sleep.island);
-        let (parent, restless, label) = (&mut sleep.parent, &mut sleep.restless, &mut sleep.label);
+        let (parent, restless) = (&mut sleep.parent, &mut sleep.restless);
         let is_ready = |i: usize| island[i] == AWAKE && calm[i] >= after;
         for (i, p) in parent.iter_mut().enumerate() {
             *p = i as u32;
         }
         restless.fill(false);
-        for (b, block) in blocks.iter().enumerate() {
-            let first = b * BLOCK;
-            for k in 0..block.len() {
-                let i = first + k;
-                if !is_ready(i) {
-                    continue;
-                }
-                for &j in block.of(k) {
-                    let j = j as usize;
-                    if !is_ready(j) {
-                        restless[i] = true;
-                    } else if j > i {
-                        // The lists of awake particles are symmetric: each pair once.
-                        let (ri, rj) = (find(parent, i as u32), find(parent, j as u32));
-                        if ri != rj {
-                            parent[ri.max(rj) as usize] = ri.min(rj);
-                        }
+        for i in (0..n).filter(|&i| is_ready(i)) {
+            for &j in grid.neighbours(i) {
+                let j = j as usize;
+                if !is_ready(j) {
+                    restless[i] = true;
+                } else if j > i {
+                    // The lists of awake particles are symmetric: each pair once.
+                    let (ri, rj) = (find(parent, i as u32), find(parent, j as u32));
+                    if ri != rj {
+                        parent[ri.max(rj) as usize] = ri.min(rj);
                     }
                 }
             }
         }
-        label.fill(u32::MAX);
-        for i in 0..n {
-            if is_ready(i) {
-                let r = find(parent, i as u32) as usize;
-                restless[r] |= restless[i];
-                label[r] = label[r].min(id[i]);
-            }
+        for i in (0..n).filter(|&i| is_ready(i)) {
+            let r = find(parent, i as u32) as usize;
+            restless[r] |= restless[i];
         }
         let mut fell = 0;
         for i in 0..n {
             if island[i] == AWAKE && calm[i] >= after {
                 let r = find(parent, i as u32) as usize;
                 if !restless[r] {
-                    island[i] = label[r];
+                    island[i] = id[r];
                     fell += 1;
                 }
             }
