@@ -25,15 +25,21 @@ pub struct Resolution {
     pub substeps: u32,
     /// Particle spacing, m.
     pub spacing: f32,
+    /// The mean compression, %, at which a substep's solve stops (`solver.target_error`;
+    /// `None`: every iteration, the study's own setting; the real-time governor's rungs
+    /// may set one).
+    pub target_error: Option<f32>,
 }
 
 impl Default for Resolution {
-    /// The shipped scenes' setting: 4 iterations, 4 substeps, spacing 0.1.
+    /// The shipped scenes' setting: 4 iterations, 4 substeps, spacing 0.1, every
+    /// iteration run.
     fn default() -> Self {
         Self {
             iterations: 4,
             substeps: 4,
             spacing: 0.1,
+            target_error: None,
         }
     }
 }
@@ -43,7 +49,7 @@ impl Resolution {
     pub fn apply(&self, base: &SceneParams) -> SceneParams {
         let mut s = base.clone();
         s.solver.iterations = self.iterations;
-        s.solver.target_error = None;
+        s.solver.target_error = self.target_error;
         s.time.dt = 1.0 / 60.0;
         s.time.substeps = self.substeps;
         s.fluid.spacing = self.spacing;
@@ -481,22 +487,26 @@ pub fn converge_plan(quick: bool) -> Vec<Resolution> {
 }
 
 /// The rungs the real-time governor steps down through from the shipped setting (4
-/// iterations, 4 substeps), one per overrun, until it is behind at its `floor` of
-/// iterations: with `substeps` (the span [`crate::sim::governor::GovernorParams::substeps`]
-/// moves the substeps over) the substeps go first, without it only the iterations. The
-/// ladder is the [`crate::sim::governor::Governor`]'s own, driven with steps that
-/// overrun slightly, so `bench converge` measures what the governor does.
+/// iterations, 4 substeps, every iteration run), one per overrun, until it is behind at
+/// its `floor` of iterations: with `substeps` (the span
+/// [`crate::sim::governor::GovernorParams::substeps`] moves the substeps over) the
+/// substeps go first, then with `target` (its `governor.target_error`, % ; 0 for none)
+/// a solve that stops at that mean compression, then the iterations. The ladder is the
+/// [`crate::sim::governor::Governor`]'s own, driven with steps that overrun slightly,
+/// so `bench converge` measures what the governor does.
 pub fn governor_ladder(
     substeps: Option<crate::sim::governor::Span>,
+    target: f32,
     floor: u32,
 ) -> Vec<Resolution> {
-    use crate::sim::governor::{Choice, Governor, GovernorParams};
+    use crate::sim::governor::{Choice, Governor, GovernorParams, TargetRung};
     use std::time::Duration;
     let d = Resolution::default();
     let budget = Duration::from_secs(1);
     let mut g = Governor::new(GovernorParams {
         substeps,
         floor,
+        target: TargetRung::new(d.target_error, target),
         ..GovernorParams::new(budget, d.iterations)
     });
     let mut ladder = Vec::new();
@@ -504,6 +514,7 @@ pub fn governor_ladder(
         ladder.push(Resolution {
             iterations: g.iterations(),
             substeps: g.substeps().unwrap_or(d.substeps),
+            target_error: g.target_error().unwrap_or(d.target_error),
             ..d
         });
         g.observe(budget.mul_f64(0.95));
@@ -551,12 +562,21 @@ pub fn converge_point(r: Resolution) -> Result<ConvergePoint, InvalidParam> {
 /// The header of [`converge_row`]'s Markdown table.
 pub const CONVERGE_HEADER: &str = "| iterations | substeps of 1/60 s | spacing (m) | resting volume % | jet 6 m/s apex % | jet 10 m/s apex % | dam break mean / max % | energy: first frame / most gained by a later one % | nearest neighbour p5 (spacings) | wall s |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |";
 
+/// The iterations as a row shows them: `4`, or `≤ 4, to 0.05 %` for a solve that stops
+/// at a target.
+fn iterations_cell(r: &Resolution) -> String {
+    match r.target_error {
+        None => r.iterations.to_string(),
+        Some(t) => format!("≤ {}, to {t} %", r.iterations),
+    }
+}
+
 /// One Markdown row of the study.
 pub fn converge_row(p: &ConvergePoint) -> String {
     let r = p.resolution;
     format!(
         "| {} | {} | {} | {:+.2} | {:+.1} | {:+.1} | {:+.1} / {:.1} | {:+.3} / {:.0e} | {:.2} | {:.1} |",
-        r.iterations,
+        iterations_cell(&r),
         r.substeps,
         r.spacing,
         p.column_volume,
@@ -581,6 +601,7 @@ mod tests {
         for quick in [true, false] {
             let plan = converge_plan(quick);
             for r in &plan {
+                assert_eq!(r.target_error, None, "the study runs every iteration");
                 let changed = [
                     r.iterations != d.iterations,
                     r.substeps != d.substeps,
@@ -605,17 +626,35 @@ mod tests {
             l.iter().map(|r| (r.iterations, r.substeps)).collect()
         };
         assert_eq!(
-            rungs(governor_ladder(Span::new(2, 4), 2)),
+            rungs(governor_ladder(Span::new(2, 4), 0.0, 2)),
             [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2)]
         );
         assert_eq!(
-            rungs(governor_ladder(Span::new(2, 4), 1)),
+            rungs(governor_ladder(Span::new(2, 4), 0.0, 1)),
             [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2), (1, 2)]
         );
         assert_eq!(
-            rungs(governor_ladder(None, 1)),
+            rungs(governor_ladder(None, 0.0, 1)),
             [(4, 4), (3, 4), (2, 4), (1, 4)]
         );
+        // With the target rung the solve stops at it after the substeps, before an
+        // iteration goes, and stays so below.
+        let l = governor_ladder(Span::new(2, 4), 0.05, 2);
+        assert_eq!(
+            l.iter()
+                .map(|r| (r.iterations, r.substeps, r.target_error))
+                .collect::<Vec<_>>(),
+            [
+                (4, 4, None),
+                (4, 3, None),
+                (4, 2, None),
+                (4, 2, Some(0.05)),
+                (3, 2, Some(0.05)),
+                (2, 2, Some(0.05))
+            ]
+        );
+        assert_eq!(iterations_cell(&l[3]), "≤ 4, to 0.05 %");
+        assert_eq!(iterations_cell(&l[0]), "4");
     }
 
     #[test]

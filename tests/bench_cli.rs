@@ -169,7 +169,7 @@ fn simulate_with_the_governor_and_a_preset_reports_iterations() {
 
 #[test]
 fn bad_bench_flags_get_a_clear_error() {
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 11] = [
         (
             &["simulate", "--steps", "1", "--quality", "fastest"],
             "fast, balanced, accurate",
@@ -184,6 +184,20 @@ fn bad_bench_flags_get_a_clear_error() {
                 "0.5",
             ],
             "0..=0.1",
+        ),
+        (
+            &[
+                "simulate",
+                "--steps",
+                "1",
+                "--governor",
+                "--governor-target-error=-1",
+            ],
+            "0..=100 %",
+        ),
+        (
+            &["simulate", "--steps", "1", "--governor-target-error", "0.1"],
+            "--governor",
         ),
         (&["bench", "trade", "--rates", "5"], "--rates"),
         (&["bench", "trade", "--duration=-1"], "--duration"),

@@ -67,7 +67,7 @@ fn water_at_rest_comes_to_rest_whatever_the_solve_costs() {
         let r = Resolution {
             iterations,
             substeps,
-            spacing: 0.1,
+            ..Resolution::default()
         };
         let mut world = World::new(r.apply(&column_scene())).unwrap();
         let mut energy = Vec::new();
@@ -121,7 +121,7 @@ fn check_jet_at(speed: f32, iterations: u32, substeps: u32, effects: EffectRate)
     let r = Resolution {
         iterations,
         substeps,
-        spacing: 0.1,
+        ..Resolution::default()
     };
     let mut scene = r.apply(&jet_scene(speed));
     scene.time.effects = effects;

@@ -360,22 +360,26 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
     let ladders = if args.quick {
         Vec::new()
     } else {
-        use fountain::config::node::{DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP};
+        use fountain::config::node::{DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP, DEFAULT_TARGET_ERROR};
         let time = fountain::sim::params::TimeParams {
             substeps: Resolution::default().substeps,
             ..Default::default()
         };
         let first = format!(
-            "the substeps to 1/120 s first, then the iterations (its defaults; its floor of {DEFAULT_FLOOR} iterations keeps it off the last row)"
+            "the substeps to 1/120 s first, then the solve stopped at a mean compression of {DEFAULT_TARGET_ERROR} %, then the iterations (its defaults; its floor of {DEFAULT_FLOOR} iterations keeps it off the last row)"
         );
         vec![
             (
                 first,
-                governor_ladder(Span::within(DEFAULT_LONGEST_SUBSTEP, &time), 1),
+                governor_ladder(
+                    Span::within(DEFAULT_LONGEST_SUBSTEP, &time),
+                    DEFAULT_TARGET_ERROR,
+                    1,
+                ),
             ),
             (
-                "the iterations only, to 1 (`longest_substep = 0`, `floor = 1`: the governor before it had a substep rung)".into(),
-                governor_ladder(None, 1),
+                "the iterations only, to 1 (`longest_substep = 0`, `target_error = 0`, `floor = 1`: the governor before it had a substep rung)".into(),
+                governor_ladder(None, 0.0, 1),
             ),
         ]
     };

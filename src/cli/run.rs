@@ -39,9 +39,9 @@ pub struct RunArgs {
     /// Turn the iceoryx2 shared-memory adapter off (iox2.enabled = false).
     #[arg(long)]
     pub no_iox2: bool,
-    /// Keep real time by letting the governor lower the substeps and then the solver
-    /// iterations when a step overruns and raise them with slack (governor.enabled =
-    /// true; see config/node.toml).
+    /// Keep real time by letting the governor lower the substeps, stop the solve at a
+    /// target and lower the solver iterations when a step overruns, and raise them with
+    /// slack (governor.enabled = true; see config/node.toml).
     #[arg(long, conflicts_with = "as_fast_as_possible")]
     pub governor: bool,
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
@@ -222,13 +222,14 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
     );
     if let Some(g) = &s.governor {
         log::info!(
-            "governor: {} steps at {:.2} iterations on average ({}..={}) and {:.2} substeps ({}), lowered {} times, raised {} times, {} steps behind at the floor; now {} iterations",
+            "governor: {} steps at {:.2} iterations on average ({}..={}) and {:.2} substeps ({}), {}, lowered {} times, raised {} times, {} steps behind at the floor; now {} iterations",
             g.observed.0,
             g.mean_iterations(),
             g.floor,
             g.ceiling,
             g.mean_substeps(),
             super::substep_range(g),
+            super::target_use(g),
             g.lowered,
             g.raised,
             g.behind,

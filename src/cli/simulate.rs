@@ -43,8 +43,8 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub quality: Option<fountain::sim::Quality>,
     /// Pace to real time (one step per `time.dt` of wall time) and let the real-time
-    /// governor lower the substeps and then the solver iterations when a step overruns
-    /// and raise them again with slack; the diagnostics CSV's `substeps` and
+    /// governor lower the substeps, stop the solve at a target and lower the solver
+    /// iterations when a step overruns and raise them again with slack; the diagnostics CSV's `substeps` and
     /// `iterations` columns show what each step ran.
     #[arg(long)]
     pub governor: bool,
@@ -59,6 +59,13 @@ pub struct SimulateArgs {
           default_value_t = fountain::config::node::DEFAULT_LONGEST_SUBSTEP,
           value_parser = longest_substep)]
     pub governor_longest_substep: f32,
+    /// The mean compression, %, at which the governor may stop a substep's solve before
+    /// it takes an iteration (0 keeps the scene's solve, as does a scene whose
+    /// `solver.target_error` is this loose already).
+    #[arg(long, value_name = "PERCENT", requires = "governor",
+          default_value_t = fountain::config::node::DEFAULT_TARGET_ERROR,
+          value_parser = target_error)]
+    pub governor_target_error: f32,
     /// Record every step to this MCAP file (simulation-time stamps).
     #[arg(long, short = 'o', value_name = "FILE.mcap")]
     pub output: Option<PathBuf>,
@@ -105,6 +112,7 @@ pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
     options.governor.enabled = args.governor;
     options.governor.floor = args.governor_floor;
     options.governor.longest_substep = args.governor_longest_substep;
+    options.governor.target_error = args.governor_target_error;
     let mut node = Node::new(world, SystemClock::default(), options);
     let summary = Rc::new(RefCell::new(RunSummary::default()));
     node.add_sink(Box::new(summary.clone()));
@@ -207,13 +215,14 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
     if let (Some(g), true) = (&status.governor, args.steps > 0) {
         let (_, least, most) = summary.iterations;
         eprintln!(
-            "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps behind at the floor, iterations {least}..={most} (mean {:.2}), substeps {} (mean {:.2}), lowered {} times, raised {} times",
+            "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps behind at the floor, iterations {least}..={most} (mean {:.2}), substeps {} (mean {:.2}), {}, lowered {} times, raised {} times",
             d.time / wall,
             g.behind,
             args.steps,
             summary.mean_iterations(),
             super::substep_range(g),
             g.mean_substeps(),
+            super::target_use(g),
             g.lowered,
             g.raised,
         );
@@ -229,6 +238,17 @@ fn longest_substep(s: &str) -> Result<f32, String> {
         Ok(v)
     } else {
         Err(format!("{v} is not in {LONGEST_SUBSTEPS_TEXT}"))
+    }
+}
+
+/// `--governor-target-error`: the range the node config's `governor.target_error` takes.
+fn target_error(s: &str) -> Result<f32, String> {
+    use fountain::config::node::{TARGET_ERRORS, TARGET_ERRORS_TEXT};
+    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
+    if TARGET_ERRORS.contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not in {TARGET_ERRORS_TEXT}"))
     }
 }
 

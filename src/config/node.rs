@@ -185,9 +185,10 @@ impl Default for Iox2Config {
 
 /// The real-time governor (`[governor]`): with it on, a paced node that overruns its
 /// step budget (the scene's `time.dt` of wall time per step, publishing included)
-/// lowers the substeps, down to those of `longest_substep`, then the solver iterations,
-/// down to `floor`, and raises them again, up to `ceiling` and the scene's substeps,
-/// when there is slack (see [`crate::sim::governor`]).
+/// lowers the substeps, down to those of `longest_substep`, then stops the solve at
+/// `target_error`, then lowers the solver iterations, down to `floor`, and raises them
+/// again, up to `ceiling`, the scene's solve and substeps, when there is slack (see
+/// [`crate::sim::governor`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GovernorConfig {
@@ -216,6 +217,11 @@ pub struct GovernorConfig {
     /// `time.substeps` to the fewest that keep a substep this short, and raises them back
     /// before the effects (see [`crate::sim::governor`]).
     pub longest_substep: f32,
+    /// The mean compression, %, it may stop a substep's solve at before it takes an
+    /// iteration (default: [`DEFAULT_TARGET_ERROR`], 0.05 %), `0..=100`; `0` keeps the
+    /// scene's solve, and so does a scene whose `solver.target_error` is this loose
+    /// already. Raised back before the substeps (see [`crate::sim::governor`]).
+    pub target_error: f32,
 }
 
 /// Default [`GovernorConfig::floor`]: 2 iterations. Below it, at substeps of 1/120 s,
@@ -228,6 +234,18 @@ pub const DEFAULT_FLOOR: u32 = 2;
 pub const LONGEST_SUBSTEPS: std::ops::RangeInclusive<f32> = 0.0..=0.1;
 /// [`LONGEST_SUBSTEPS`] in words.
 pub const LONGEST_SUBSTEPS_TEXT: &str = "0..=0.1 s (0 keeps the scene's substeps)";
+
+/// Default [`GovernorConfig::target_error`]: 0.05 %, the shipped fountain's
+/// `solver.target_error`, where `fountain bench realtime` measures its solve 1.45–1.49×
+/// faster with its volume unchanged and its mean compression within 0.035 percentage
+/// points of the full solve's (docs/BENCHMARKS.md, "Real time").
+pub const DEFAULT_TARGET_ERROR: f32 = 0.05;
+
+/// The values [`GovernorConfig::target_error`] takes (the config file and
+/// `simulate --governor-target-error` check the same range), and how errors name it.
+pub const TARGET_ERRORS: std::ops::RangeInclusive<f32> = 0.0..=100.0;
+/// [`TARGET_ERRORS`] in words.
+pub const TARGET_ERRORS_TEXT: &str = "0..=100 % (0 keeps the scene's solve)";
 
 /// Default [`GovernorConfig::longest_substep`]: 1/120 s, where `fountain bench converge`
 /// measures the jets within 1 % of ballistic at 4 iterations.
@@ -243,6 +261,7 @@ impl Default for GovernorConfig {
             slack: 0.6,
             patience: 10,
             longest_substep: DEFAULT_LONGEST_SUBSTEP,
+            target_error: DEFAULT_TARGET_ERROR,
         }
     }
 }
@@ -401,6 +420,13 @@ impl NodeConfig {
                 "governor.longest_substep",
                 g.longest_substep.to_string(),
                 LONGEST_SUBSTEPS_TEXT,
+            );
+        }
+        if !TARGET_ERRORS.contains(&g.target_error) {
+            return bad(
+                "governor.target_error",
+                g.target_error.to_string(),
+                TARGET_ERRORS_TEXT,
             );
         }
         if g.enabled && !self.pacing.real_time {

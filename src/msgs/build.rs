@@ -282,6 +282,12 @@ pub fn diagnostics_message(
                 }),
             ),
             kv(
+                "governor_target_error",
+                g.target_error.map_or("the scene's".into(), |t| {
+                    t.map_or("none".into(), |t| format!("{t} %"))
+                }),
+            ),
+            kv(
                 "governor_mean_iterations",
                 format!("{:.2}", g.mean_iterations()),
             ),

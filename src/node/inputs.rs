@@ -42,6 +42,9 @@ pub enum Input {
     SetSubsteps(u32),
     /// How often vorticity confinement and XSPH act (the governor's first rung).
     SetEffects(crate::sim::params::EffectRate),
+    /// The mean compression, %, at which a substep's solve stops (`None`: every
+    /// iteration runs; the governor's rung above the substeps).
+    SetTargetError(Option<f32>),
     /// Points publish rate, Hz (0 = every step).
     SetPublishRate(f64),
 }

@@ -19,7 +19,7 @@ pub use inputs::{Input, Rejection};
 use crate::config::node::{GovernorConfig, PacingConfig};
 use crate::frame::Frame;
 use crate::music::{self, Conductor};
-use crate::sim::governor::{Choice, Governor, GovernorParams, Span};
+use crate::sim::governor::{Choice, Governor, GovernorParams, Span, TargetRung};
 use crate::sim::{Pump, World};
 
 /// Wall time for the loop (pacing, step timing and idle waits): the crate's one clock
@@ -133,6 +133,11 @@ pub struct GovernorStatus {
     /// The substeps it chose for the next step to start from, and the span it moves
     /// them over; `None` where the scene's count stands (`governor.longest_substep`).
     pub substeps: Option<(u32, Span)>,
+    /// The target it chose for the next step's solve (`Some(None)`: every iteration);
+    /// `None` where the scene's solve stands (`governor.target_error`).
+    pub target_error: Option<Option<f32>>,
+    /// The observed steps that ran with the solve stopped at the governor's target.
+    pub targeted_steps: u64,
     /// Its last choice.
     pub choice: Choice,
     /// The last observed step's wall time (publishing included) over the budget `dt`.
@@ -406,6 +411,7 @@ enum Setting {
     Iterations(u32),
     Substeps(u32),
     Effects(crate::sim::params::EffectRate),
+    TargetError(Option<f32>),
 }
 
 impl Setting {
@@ -414,6 +420,7 @@ impl Setting {
             Setting::Iterations(n) => Input::SetIterations(n),
             Setting::Substeps(n) => Input::SetSubsteps(n),
             Setting::Effects(r) => Input::SetEffects(r),
+            Setting::TargetError(t) => Input::SetTargetError(t),
         }
     }
 
@@ -422,6 +429,7 @@ impl Setting {
             Setting::Iterations(n) => world.set_iterations(n),
             Setting::Substeps(n) => world.set_substeps(n),
             Setting::Effects(r) => world.set_effects(r),
+            Setting::TargetError(t) => world.set_target_error(t),
         }
     }
 }
@@ -442,6 +450,7 @@ impl<C: NodeClock> Node<C> {
                 patience: g.patience,
                 effects_rung: effects_rung(world.params()),
                 substeps: Span::within(g.longest_substep, &world.params().time),
+                target: TargetRung::new(world.params().solver.target_error, g.target_error),
                 ..GovernorParams::new(dt, ceiling)
             });
             if let Err(e) = world.set_iterations(governor.iterations()) {
@@ -469,6 +478,8 @@ impl<C: NodeClock> Node<C> {
                 ceiling: g.params().ceiling,
                 effects: g.effects(),
                 substeps: g.substep_span(),
+                target_error: g.target_error(),
+                targeted_steps: 0,
                 choice: g.last_choice(),
                 load: 0.0,
                 lowered: 0,
@@ -629,6 +640,13 @@ impl<C: NodeClock> Node<C> {
                 Ok(()) => format!("substeps = {n}"),
                 Err(e) => self.count_rejection(Rejection::new("substeps", e)),
             },
+            Input::SetTargetError(t) => match self.world.set_target_error(t) {
+                Ok(()) => match t {
+                    Some(t) => format!("solve stops at a mean compression of {t} %"),
+                    None => "solve runs every iteration".into(),
+                },
+                Err(e) => self.count_rejection(Rejection::new("target_error", e)),
+            },
         }
     }
 
@@ -772,13 +790,19 @@ impl<C: NodeClock> Node<C> {
 
     /// Lets the governor see what the step just taken cost (stepping and publishing:
     /// both must fit the budget) and applies its choice to the next step. A change goes
-    /// to the sinks as an applied [`Input::SetIterations`], [`Input::SetSubsteps`] or
-    /// [`Input::SetEffects`], so a recording of a governed run re-simulates exactly.
+    /// to the sinks as an applied [`Input::SetIterations`], [`Input::SetSubsteps`],
+    /// [`Input::SetTargetError`] or [`Input::SetEffects`], so a recording of a governed
+    /// run re-simulates exactly.
     fn govern(&mut self, cost: Duration) {
         let (Some(g), Some(st)) = (&mut self.governor, &mut self.status.governor) else {
             return;
         };
         let ran = &self.frame.diagnostics;
+        if let Some(rung) = g.params().target
+            && self.world.params().solver.target_error == Some(rung.governed)
+        {
+            st.targeted_steps += 1;
+        }
         let before = g.iterations();
         let next = g.observe(cost);
         st.choice = g.last_choice();
@@ -795,15 +819,21 @@ impl<C: NodeClock> Node<C> {
         }
         st.effects = g.effects();
         st.substeps = g.substep_span();
-        // The substeps and the effects against the world's, not the governor's last: a
-        // reset or a new ceiling starts the governor over at the top of its ladder. The
-        // substeps go first: XSPH every substep is validated over the substep.
+        st.target_error = g.target_error();
+        // The substeps, the target and the effects against the world's, not the
+        // governor's last: a reset or a new ceiling starts the governor over at the top
+        // of its ladder. The substeps go first: XSPH every substep is validated over the
+        // substep.
         let time = &self.world.params().time;
+        let target = self.world.params().solver.target_error;
         let settings = [
             (next != before).then_some(Setting::Iterations(next)),
             (g.substeps())
                 .filter(|&n| n != time.substeps)
                 .map(Setting::Substeps),
+            (g.target_error())
+                .filter(|&t| t != target)
+                .map(Setting::TargetError),
             (g.effects())
                 .filter(|&r| r != time.effects)
                 .map(Setting::Effects),

@@ -308,11 +308,12 @@ fn governed(governor: GovernorConfig) -> (Node<MockClock>, Rc<RefCell<Machine>>)
 }
 
 /// A governed node over [`world`] with its effects once a step already and the
-/// scene's substeps kept, so that the governor's only knob is the iterations.
+/// scene's substeps and solve kept, so that the governor's only knob is the iterations.
 fn governed_with(mut options: NodeOptions) -> (Node<MockClock>, Rc<RefCell<Machine>>) {
     let mut w = world();
     w.set_effects(EffectRate::Step).unwrap();
     options.governor.longest_substep = 0.0;
+    options.governor.target_error = 0.0;
     governed_over(w, options)
 }
 
@@ -346,6 +347,7 @@ fn the_governor_takes_the_effects_to_once_a_step_before_it_takes_an_iteration() 
             floor: 2,
             ceiling: Some(4),
             longest_substep: 0.0,
+            target_error: 0.0,
             ..Default::default()
         },
         ..Default::default()
@@ -399,6 +401,7 @@ fn the_governor_takes_substeps_after_the_effects_and_before_the_iterations() {
         governor: GovernorConfig {
             enabled: true,
             ceiling: Some(4),
+            target_error: 0.0,
             ..Default::default()
         },
         ..Default::default()
@@ -452,6 +455,73 @@ fn the_governor_takes_substeps_after_the_effects_and_before_the_iterations() {
     );
     let p = n.world().params();
     assert_eq!((p.time.substeps, p.time.effects), (4, EffectRate::Substep));
+}
+
+#[test]
+fn the_governor_stops_the_solve_at_its_target_after_the_substeps_before_the_iterations() {
+    // A slow pump (no CFL substeps) over the resting block: its solve meets the target
+    // in fewer iterations than the cap, so a step with the target costs less.
+    let mut w = world();
+    w.set_pump(Pump {
+        speed: 1.0,
+        jitter: 0.0,
+    })
+    .unwrap();
+    w.set_effects(EffectRate::Step).unwrap();
+    assert_eq!(w.params().solver.target_error, None);
+    let options = NodeOptions {
+        governor: GovernorConfig {
+            enabled: true,
+            ceiling: Some(4),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (mut n, m) = governed_over(w, options);
+    assert_eq!(n.status().governor.unwrap().target_error, Some(None));
+    let dt = Duration::from_secs_f64(n.world().params().time.dt as f64);
+    // An iteration of a substep costs an eighth of the budget: 4 of 4 substeps two
+    // budgets, 4 of 2 one.
+    m.borrow_mut().per_solve = dt / 8;
+    run_steps(&mut n, 3);
+    {
+        let m = m.borrow();
+        // Step 1 overran: the substeps went to the floor of 1/120 s (4 · 0.9/2 → 2);
+        // step 2 overran at the floor: the solve stops at the target, no iteration went.
+        assert_eq!(m.substeps, [4, 2, 2], "{:?}", m.substeps);
+        assert_eq!(
+            m.applied,
+            [Input::SetSubsteps(2), Input::SetTargetError(Some(0.05))]
+        );
+        // Step 3 ran with the target: the resting block met it before the cap.
+        assert_eq!(m.iterations[..2], [4, 4]);
+        assert!(m.iterations[2] < 4, "{:?}", m.iterations);
+    }
+    assert_eq!(n.world().params().solver.target_error, Some(0.05));
+    let g = n.status().governor.unwrap();
+    assert_eq!((g.target_error, g.targeted_steps), (Some(Some(0.05)), 1));
+    // `/diagnostics` names it.
+    let d = crate::msgs::build::diagnostics_message(n.frame(), n.status(), 0.0, Default::default());
+    let value = |key: &str| {
+        (d.status.iter().flat_map(|s| &s.values))
+            .find(|kv| kv.key == key)
+            .map(|kv| kv.value.clone())
+    };
+    assert_eq!(value("governor_target_error").as_deref(), Some("0.05 %"));
+    // Cheap steps: the scene's solve comes back first (the iterations are at their
+    // ceiling), then the substeps.
+    m.borrow_mut().per_solve = Duration::from_micros(1);
+    run_steps(&mut n, 60);
+    let m = m.borrow();
+    assert_eq!(
+        m.applied[2..],
+        [
+            Input::SetTargetError(None),
+            Input::SetSubsteps(3),
+            Input::SetSubsteps(4),
+        ]
+    );
+    assert_eq!(n.world().params().solver.target_error, None);
 }
 
 #[test]

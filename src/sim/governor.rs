@@ -3,12 +3,19 @@
 //! next step, so a test drives it with synthetic timings and the node loop (or
 //! `fountain simulate --governor`) with measured ones.
 //!
-//! Its ladder, from the most accurate rung down: the scene's effects rate, substeps and
-//! the ceiling's iterations; then, for a scene whose vorticity or XSPH act every substep,
-//! the same with the effects once a step (`time.effects = "step"`, which the physics
-//! tests show costs no accuracy the laws can see: docs/SOLVER.md); then fewer substeps,
-//! down to the substep floor; then fewer iterations, down to the floor. Raising climbs
-//! back the same way. Substeps go before iterations because they are the better buy:
+//! Its ladder, from the most accurate rung down: the scene's effects rate, substeps,
+//! solve and the ceiling's iterations; then, for a scene whose vorticity or XSPH act
+//! every substep, the same with the effects once a step (`time.effects = "step"`, which
+//! the physics tests show costs no accuracy the laws can see: docs/SOLVER.md); then fewer
+//! substeps, down to the substep floor; then, for a scene whose solve has no target (or a
+//! tighter one), a solve that stops at a target mean compression (`solver.target_error`,
+//! [`TargetRung`]); then fewer iterations, down to the floor. Raising climbs back the
+//! same way. The target goes before the iterations because it takes only the iterations
+//! the water does not need: it saves where the target is met (shallow water: the default
+//! fountain's solve 1.45–1.49× faster) and costs no more accuracy than the target itself
+//! (docs/SOLVER.md, "Stopping at a target"), where a lower cap takes iterations from
+//! every substep, met or not. Substeps go before iterations because they are the better
+//! buy:
 //! `fountain bench converge` measures 4 iterations at 2 substeps of a 1/60 s frame
 //! cheaper than 1 iteration at 4 (2.1 against 2.6 wall s) and closer to physics (a
 //! resting column loses 1.7 % of its volume, not 2.5 %; the jets stay within 1 % of
@@ -50,6 +57,29 @@ pub struct GovernorParams {
     /// The substeps it may take away before an iteration, from the scene's count (where
     /// it starts) down to a floor; `None` (the default) where the scene's count stands.
     pub substeps: Option<Span>,
+    /// The target it may stop the solve at before it takes an iteration; `None` (the
+    /// default) where the scene's solve stands.
+    pub target: Option<TargetRung>,
+}
+
+/// The solve's stopping target as a rung: from the scene's `solver.target_error` (none,
+/// or a tighter one), where the governor starts, to `governed`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetRung {
+    /// The scene's own target, mean compression in %; `None`: every iteration runs.
+    pub scene: Option<f32>,
+    /// The target the rung sets, mean compression in %.
+    pub governed: f32,
+}
+
+impl TargetRung {
+    /// The rung from the scene's target to `governed`, or `None` where that saves
+    /// nothing: `governed` is 0 (the rung is off), or the scene stops its solve at
+    /// `governed` or a looser target already.
+    pub fn new(scene: Option<f32>, governed: f32) -> Option<Self> {
+        (governed > 0.0 && scene.is_none_or(|s| s < governed))
+            .then_some(Self { scene, governed })
+    }
 }
 
 /// A range of counts a rung moves over: `floor..=ceiling`.
@@ -95,6 +125,7 @@ impl GovernorParams {
             patience: 10,
             effects_rung: false,
             substeps: None,
+            target: None,
         }
     }
 }
@@ -104,10 +135,11 @@ impl GovernorParams {
 pub enum Choice {
     /// Keep the iterations.
     Hold,
-    /// The step overran: the effects once a step, fewer substeps or fewer iterations.
+    /// The step overran: the effects once a step, the solve stopped at a target, fewer
+    /// substeps or fewer iterations.
     Lower,
-    /// Enough slack for long enough: one more iteration, one more substep, or the
-    /// effects every substep.
+    /// Enough slack for long enough: one more iteration, one more substep, the scene's
+    /// solve, or the effects every substep.
     Raise,
     /// The step overran at the floor: it cannot keep real time.
     Behind,
@@ -121,6 +153,8 @@ pub struct Governor {
     effects: EffectRate,
     /// The substeps chosen, within [`GovernorParams::substeps`] (unused without it).
     substeps: u32,
+    /// Whether the solve stops at [`TargetRung::governed`] (unused without the rung).
+    targeted: bool,
     slack_steps: u32,
     last: Choice,
 }
@@ -134,6 +168,7 @@ impl Governor {
             iterations: params.ceiling.max(floor),
             effects: EffectRate::Substep,
             substeps: params.substeps.map_or(0, |s| s.ceiling),
+            targeted: false,
             params,
             slack_steps: 0,
             last: Choice::Hold,
@@ -157,6 +192,13 @@ impl Governor {
         self.substep_span().map(|(n, _)| n)
     }
 
+    /// The solve's target for the next step (`solver.target_error`: `Some(None)`, every
+    /// iteration), where [`GovernorParams::target`] lets it choose; `None` where the
+    /// scene's solve stands.
+    pub fn target_error(&self) -> Option<Option<f32>> {
+        (self.params.target).map(|t| if self.targeted { Some(t.governed) } else { t.scene })
+    }
+
     /// [`Governor::substeps`] with the span it moves them over.
     pub fn substep_span(&self) -> Option<(u32, Span)> {
         self.params.substeps.map(|span| (self.substeps, span))
@@ -175,16 +217,18 @@ impl Governor {
     /// Takes the wall time of the step just run (at [`Governor::iterations`]) and
     /// returns the iterations for the next one. An overrun first moves the effects to
     /// once a step (where [`GovernorParams::effects_rung`]), then scales the substeps
-    /// (where [`GovernorParams::substeps`]) and after them the iterations by the
-    /// budget's share of the step time (the solve is most of a step, so cost is about
-    /// proportional to either), by at least one, down to their floors. Slack raises the
-    /// iterations to the ceiling, then the substeps, then the effects back to every
-    /// substep, one rung per `patience` steps.
+    /// (where [`GovernorParams::substeps`]) by the budget's share of the step time (the
+    /// solve is most of a step, so cost is about proportional to either), by at least
+    /// one, down to their floor, then stops the solve at the target (where
+    /// [`GovernorParams::target`]), then scales the iterations as the substeps. Slack
+    /// raises the iterations to the ceiling, then the scene's solve, then the substeps,
+    /// then the effects back to every substep, one rung per `patience` steps.
     pub fn observe(&mut self, step_wall: Duration) -> u32 {
         let p = &self.params;
         let budget = p.budget.as_secs_f64().max(1e-9);
         let load = step_wall.as_secs_f64() / budget;
         let effects_rung = p.effects_rung;
+        let target_rung = p.target.is_some();
         // At least one fewer, at most in proportion to the overrun, never below `floor`.
         let scaled = |n: u32, floor: u32| {
             let s = (n as f64 * p.overrun as f64 / load).floor() as u32;
@@ -200,6 +244,9 @@ impl Governor {
             {
                 self.substeps = scaled(self.substeps, span.floor);
                 Choice::Lower
+            } else if target_rung && !self.targeted {
+                self.targeted = true;
+                Choice::Lower
             } else if self.iterations <= p.floor {
                 Choice::Behind
             } else {
@@ -213,6 +260,10 @@ impl Governor {
             } else if self.iterations < p.ceiling {
                 self.slack_steps = 0;
                 self.iterations += 1;
+                Choice::Raise
+            } else if self.targeted {
+                self.slack_steps = 0;
+                self.targeted = false;
                 Choice::Raise
             } else if let Some(span) = p.substeps
                 && self.substeps < span.ceiling
@@ -399,6 +450,81 @@ mod tests {
                 (4, Some(4), sub)
             ]
         );
+    }
+
+    #[test]
+    fn the_target_goes_after_the_substeps_before_the_iterations_and_comes_back_between_them() {
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.effects_rung = true;
+        p.substeps = Span::new(2, 4);
+        p.target = TargetRung::new(None, 0.05);
+        let mut g = Governor::new(p);
+        let (sub, step) = (Some(EffectRate::Substep), Some(EffectRate::Step));
+        let (all, t) = (Some(None), Some(Some(0.05)));
+        let state = |g: &Governor| (g.iterations(), g.substeps(), g.target_error(), g.effects());
+        // It starts with the scene's solve: every iteration.
+        assert_eq!(state(&g), (4, Some(4), all, sub));
+        g.observe(ms(40.0));
+        assert_eq!(state(&g), (4, Some(4), all, step));
+        g.observe(ms(9.5));
+        assert_eq!(state(&g), (4, Some(3), all, step));
+        g.observe(ms(40.0));
+        assert_eq!(state(&g), (4, Some(2), all, step));
+        // At the substeps' floor the next overrun, whatever its size, stops the solve at
+        // the target ...
+        g.observe(ms(40.0));
+        assert_eq!(
+            (state(&g), g.last_choice()),
+            ((4, Some(2), t, step), Choice::Lower)
+        );
+        // ... and only then do the iterations go.
+        g.observe(ms(9.5));
+        assert_eq!(state(&g), (3, Some(2), t, step));
+        let mut raises = Vec::new();
+        for _ in 0..100 {
+            let before = state(&g);
+            g.observe(ms(1.0));
+            if state(&g) != before {
+                raises.push(state(&g));
+            }
+        }
+        assert_eq!(
+            raises,
+            [
+                (4, Some(2), t, step),
+                (4, Some(2), all, step),
+                (4, Some(3), all, step),
+                (4, Some(4), all, step),
+                (4, Some(4), all, sub)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_target_rung_that_saves_nothing_is_none_and_a_tighter_scene_target_is_loosened() {
+        assert_eq!(TargetRung::new(None, 0.0), None);
+        assert_eq!(TargetRung::new(Some(0.05), 0.05), None);
+        assert_eq!(TargetRung::new(Some(0.1), 0.05), None);
+        let rung = TargetRung::new(Some(0.01), 0.05);
+        assert_eq!(
+            rung,
+            Some(TargetRung {
+                scene: Some(0.01),
+                governed: 0.05
+            })
+        );
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.target = rung;
+        let mut g = Governor::new(p);
+        assert_eq!(g.target_error(), Some(Some(0.01)));
+        // Without effects or substep rungs the first overrun takes the target, the
+        // next the iterations.
+        assert_eq!(g.observe(ms(20.0)), 4);
+        assert_eq!(g.target_error(), Some(Some(0.05)));
+        assert_eq!(g.observe(ms(20.0)), 1);
+        // Without the rung the scene's solve stands.
+        let g = Governor::new(GovernorParams::new(ms(10.0), 4));
+        assert_eq!(g.target_error(), None);
     }
 
     #[test]

@@ -398,6 +398,17 @@ impl World {
         Ok(())
     }
 
+    /// Sets the mean compression, %, at which a substep's solve stops
+    /// (`solver.target_error`; `None`: every iteration runs); refused (and nothing
+    /// changed) outside `0 < target ≤ 100`.
+    pub fn set_target_error(&mut self, target: Option<f32>) -> Result<(), InvalidParam> {
+        let mut p = self.params.clone();
+        p.solver.target_error = target;
+        p.validate()?;
+        self.params.solver.target_error = target;
+        Ok(())
+    }
+
     /// Sets how often vorticity confinement and XSPH act; refused (and nothing changed)
     /// where XSPH's pull over the time it would cover passes the neighbours' mean.
     pub fn set_effects(&mut self, rate: params::EffectRate) -> Result<(), InvalidParam> {

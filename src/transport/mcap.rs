@@ -666,6 +666,8 @@ pub fn input_to_text(input: &Input) -> String {
         Input::SetPublishRate(hz) => format!("points_rate {hz}"),
         Input::SetEffects(EffectRate::Substep) => "effects substep".into(),
         Input::SetEffects(EffectRate::Step) => "effects step".into(),
+        Input::SetTargetError(Some(t)) => format!("target_error {t}"),
+        Input::SetTargetError(None) => "target_error none".into(),
     }
 }
 
@@ -794,6 +796,13 @@ pub fn input_from_text(line: &str) -> Result<Input, InputTextError> {
                 "step" => Input::SetEffects(EffectRate::Step),
                 _ => return Err(InputTextError::Unknown { line: line.into() }),
             }
+        }
+        Some("target_error") => {
+            n(2)?;
+            Input::SetTargetError(match w[1] {
+                "none" => None,
+                _ => Some(f(1)?),
+            })
         }
         _ => return Err(InputTextError::Unknown { line: line.into() }),
     })
@@ -1638,6 +1647,9 @@ mod tests {
             Input::SetPublishRate(12.5),
             Input::SetEffects(EffectRate::Step),
             Input::SetEffects(EffectRate::Substep),
+            Input::SetTargetError(Some(0.05)),
+            Input::SetTargetError(Some(1.0 / 3.0)),
+            Input::SetTargetError(None),
         ];
         for i in all {
             assert_eq!(input_from_text(&input_to_text(&i)), Ok(i));
@@ -1649,5 +1661,8 @@ mod tests {
         assert!(input_from_text("substeps").is_err());
         assert!(input_from_text("substeps -1").is_err());
         assert!(input_from_text("substeps 2 3").is_err());
+        assert!(input_from_text("target_error").is_err());
+        assert!(input_from_text("target_error often").is_err());
+        assert!(input_from_text("target_error 0.05 0.1").is_err());
     }
 }
