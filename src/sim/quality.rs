@@ -11,16 +11,16 @@ use super::SceneParams;
 /// A named speed/accuracy setting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
-    /// 2 substeps of 1/120 s, 2 iterations. Measured on `fountain_small` (1,600
-    /// particles): mean density error 0.39 % (max 8 %) for a quarter of `balanced`'s
-    /// solver work (0.2–0.6 of its wall time on a shared machine).
+    /// 2 substeps of 1/120 s, 2 iterations: about a third of `balanced`'s wall time
+    /// (`fountain_small`), the jets within 1 % of ballistic, but a resting 2 m column
+    /// 3.4 % short of its volume (`fountain bench converge`; docs/BENCHMARKS.md,
+    /// "Choosing speed or accuracy").
     Fast,
-    /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting. Mean error
-    /// 0.11 % (max 3 %).
+    /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting. The jets within
+    /// 1.4 % of ballistic, the column 0.70 % short.
     Balanced,
-    /// 4 substeps of 1/240 s, 16 iterations: mean error 0.11 % (max 2.4 %), and the
-    /// jet closest to the converged reference (12 % off, against 74 % for `balanced`),
-    /// at 2.5–4.6 times `balanced`'s wall time.
+    /// 4 substeps of 1/240 s, 16 iterations: the jets within 0.5 %, the column 0.46 %
+    /// short, at about three times `balanced`'s wall time.
     Accurate,
 }
 
