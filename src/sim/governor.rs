@@ -304,6 +304,19 @@ mod tests {
             .collect()
     }
 
+    /// 100 steps with plenty of slack: every state `state` reads on the way back up.
+    fn climb<S: PartialEq>(g: &mut Governor, state: impl Fn(&Governor) -> S) -> Vec<S> {
+        let mut raises = Vec::new();
+        for _ in 0..100 {
+            let before = state(g);
+            g.observe(ms(1.0));
+            if state(g) != before {
+                raises.push(state(g));
+            }
+        }
+        raises
+    }
+
     #[test]
     fn an_overrun_lowers_and_slack_raises_after_patience() {
         let mut g = Governor::new(GovernorParams::new(ms(16.0), 8));
@@ -386,14 +399,7 @@ mod tests {
         assert_eq!(g.observe(ms(20.0)), 1);
         assert_eq!(g.effects(), Some(EffectRate::Step));
         // Slack: the iterations climb back to the ceiling first ...
-        let mut raises = Vec::new();
-        for _ in 0..100 {
-            let before = (g.iterations(), g.effects());
-            g.observe(ms(1.0));
-            if (g.iterations(), g.effects()) != before {
-                raises.push((g.iterations(), g.effects()));
-            }
-        }
+        let raises = climb(&mut g, |g| (g.iterations(), g.effects()));
         let step = Some(EffectRate::Step);
         // ... and the effects return to every substep last.
         assert_eq!(
@@ -433,14 +439,7 @@ mod tests {
         g.observe(ms(9.5));
         assert_eq!(state(&g), (3, Some(2), step));
         // Slack climbs back the same way: the iterations, the substeps, the effects.
-        let mut raises = Vec::new();
-        for _ in 0..100 {
-            let before = state(&g);
-            g.observe(ms(1.0));
-            if state(&g) != before {
-                raises.push(state(&g));
-            }
-        }
+        let raises = climb(&mut g, state);
         assert_eq!(
             raises,
             [
@@ -480,14 +479,7 @@ mod tests {
         // ... and only then do the iterations go.
         g.observe(ms(9.5));
         assert_eq!(state(&g), (3, Some(2), t, step));
-        let mut raises = Vec::new();
-        for _ in 0..100 {
-            let before = state(&g);
-            g.observe(ms(1.0));
-            if state(&g) != before {
-                raises.push(state(&g));
-            }
-        }
+        let raises = climb(&mut g, state);
         assert_eq!(
             raises,
             [
