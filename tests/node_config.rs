@@ -46,8 +46,14 @@ fn out_of_range_values_name_their_key() {
             "[governor]\nlongest_substep = nan\n",
             "governor.longest_substep",
         ),
-        ("[governor]\ntarget_error = -0.05\n", "governor.target_error"),
-        ("[governor]\ntarget_error = 101.0\n", "governor.target_error"),
+        (
+            "[governor]\ntarget_error = -0.05\n",
+            "governor.target_error",
+        ),
+        (
+            "[governor]\ntarget_error = 101.0\n",
+            "governor.target_error",
+        ),
         ("[governor]\ntarget_error = nan\n", "governor.target_error"),
         (
             "[pacing]\nreal_time = false\n[governor]\nenabled = true\n",

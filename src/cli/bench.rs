@@ -360,7 +360,9 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
     let ladders = if args.quick {
         Vec::new()
     } else {
-        use fountain::config::node::{DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP, DEFAULT_TARGET_ERROR};
+        use fountain::config::node::{
+            DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP, DEFAULT_TARGET_ERROR,
+        };
         let time = fountain::sim::params::TimeParams {
             substeps: Resolution::default().substeps,
             ..Default::default()

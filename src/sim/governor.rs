@@ -77,8 +77,7 @@ impl TargetRung {
     /// nothing: `governed` is 0 (the rung is off), or the scene stops its solve at
     /// `governed` or a looser target already.
     pub fn new(scene: Option<f32>, governed: f32) -> Option<Self> {
-        (governed > 0.0 && scene.is_none_or(|s| s < governed))
-            .then_some(Self { scene, governed })
+        (governed > 0.0 && scene.is_none_or(|s| s < governed)).then_some(Self { scene, governed })
     }
 }
 
@@ -196,7 +195,13 @@ impl Governor {
     /// iteration), where [`GovernorParams::target`] lets it choose; `None` where the
     /// scene's solve stands.
     pub fn target_error(&self) -> Option<Option<f32>> {
-        (self.params.target).map(|t| if self.targeted { Some(t.governed) } else { t.scene })
+        (self.params.target).map(|t| {
+            if self.targeted {
+                Some(t.governed)
+            } else {
+                t.scene
+            }
+        })
     }
 
     /// [`Governor::substeps`] with the span it moves them over.
