@@ -330,13 +330,14 @@ pub(super) fn progress_bar(len: u64, quiet: bool) -> ProgressBar {
     bar
 }
 
-/// The governor's target rung, as `run`'s and `simulate`'s log lines show it: `solve to
-/// 0.05 % on 812 steps`, or `the scene's solve` without the rung.
+/// The governor's target rung, as `run`'s and `simulate`'s log lines show it: `the solve
+/// to its target on 812 steps`, `the solve's target never taken`, or `the scene's solve`
+/// without the rung.
 fn target_use(g: &fountain::node::GovernorStatus) -> String {
     match g.target_error {
         None => "the scene's solve".into(),
         Some(_) => match g.targeted_steps {
-            0 => "the solve's target not needed".into(),
+            0 => "the solve's target never taken".into(),
             n => format!("the solve to its target on {n} steps"),
         },
     }
