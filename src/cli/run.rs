@@ -196,10 +196,17 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
         node.world().len(),
         match (config.pacing.real_time, node.status().governor) {
             (true, Some(g)) => format!(
-                ", real time, governor on ({}..={} iterations, substeps {})",
+                ", real time, governor on ({}..={} iterations, substeps {}{})",
                 g.floor,
                 g.ceiling,
-                super::substep_range(&g)
+                super::substep_range(&g),
+                match g.target_error {
+                    Some(_) => format!(
+                        ", a solve target of {} % before an iteration",
+                        config.governor.target_error
+                    ),
+                    None => String::new(),
+                }
             ),
             (true, None) => ", real time".into(),
             (false, _) => ", as fast as possible".into(),
