@@ -721,21 +721,28 @@ fn a_governed_run_recorded_to_mcap_resimulates_exactly() {
     machine.borrow_mut().per_iteration = dt;
     run_steps(&mut n, 4);
     machine.borrow_mut().per_iteration = Duration::ZERO;
-    run_steps(&mut n, 12);
+    run_steps(&mut n, 24);
     assert!(n.finish().is_empty());
     let changes = machine.borrow().applied.len();
     assert!(changes >= 3, "{:?}", machine.borrow().iterations);
+    // The solve's target went on and came off again among them (small.toml has none).
+    let applied = machine.borrow().applied.clone();
+    assert!(
+        applied.contains(&Input::SetTargetError(Some(0.05)))
+            && applied.contains(&Input::SetTargetError(None)),
+        "{applied:?}"
+    );
     let report = resimulate(&Recording::open(&path).unwrap()).unwrap();
     let _ = std::fs::remove_file(&path);
     assert_eq!(report.divergence, None);
     // The starting ceiling (not the scene's 4) is recorded before frame 0; a change made
     // after the last step has no frame to precede, so re-simulation does not need it.
-    assert_eq!(report.frames, 16);
+    assert_eq!(report.frames, 28);
     assert!(
         (changes as u32 - 1..=changes as u32).contains(&report.inputs),
         "{report:?}"
     );
-    assert_eq!(report.density_checked, 16);
+    assert_eq!(report.density_checked, 28);
 }
 
 #[test]
