@@ -16,7 +16,8 @@ pub enum Quality {
     /// 3.4 % short of its volume (`fountain bench converge`; docs/BENCHMARKS.md,
     /// "Choosing speed or accuracy").
     Fast,
-    /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting. The jets within
+    /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting (the default
+    /// fountain, shallow water, steps 3 substeps: docs/BENCHMARKS.md). The jets within
     /// 1.4 % of ballistic, the column 0.70 % short.
     Balanced,
     /// 4 substeps of 1/240 s, 16 iterations: the jets within 0.5 %, the column 0.46 %
