@@ -746,6 +746,27 @@ fn a_governed_run_recorded_to_mcap_resimulates_exactly() {
 }
 
 #[test]
+fn a_solve_target_out_of_range_is_refused_and_changes_nothing() {
+    // What a damaged recording could replay: the world keeps its solve.
+    let (mut n, probe, _) = node(NodeOptions::default());
+    assert_eq!(n.world().params().solver.target_error, None);
+    let bad = [0.0, -0.05, 100.5, f32::NAN, f32::INFINITY];
+    for (k, t) in bad.into_iter().enumerate() {
+        probe.borrow_mut().queued.push(Ok(Input::SetTargetError(Some(t))));
+        n.poll_inputs();
+        assert_eq!(n.world().params().solver.target_error, None, "{t}");
+        assert_eq!(n.status().rejected_inputs, k as u32 + 1, "{t}");
+    }
+    probe.borrow_mut().queued.push(Ok(Input::SetTargetError(Some(0.1))));
+    n.poll_inputs();
+    assert_eq!(n.world().params().solver.target_error, Some(0.1));
+    probe.borrow_mut().queued.push(Ok(Input::SetTargetError(None)));
+    n.poll_inputs();
+    assert_eq!(n.world().params().solver.target_error, None);
+    assert_eq!(n.status().rejected_inputs, bad.len() as u32);
+}
+
+#[test]
 fn a_substep_count_the_scene_cannot_take_is_refused_and_changes_nothing() {
     let mut scene = world().params().clone();
     // XSPH every substep at c = 0.3 pulls 0.3 · (1/60)/(1/240) = 1.2 of the way to the
