@@ -254,7 +254,10 @@ fn a_governed_simulation_re_simulates_bit_for_bit() {
     let (mcap, csv) = (tmp("gov.mcap"), tmp("gov.csv"));
     let text = std::fs::read_to_string("config/fountain.toml").unwrap();
     let four = text.replacen("\nsubsteps = 3 ", "\nsubsteps = 4 ", 1);
-    assert_ne!(four, text, "config/fountain.toml has no `substeps = 3` line");
+    assert_ne!(
+        four, text,
+        "config/fountain.toml has no `substeps = 3` line"
+    );
     let scene = tmp("gov_fountain.toml");
     std::fs::write(&scene, four).unwrap();
     let out = fountain(&[

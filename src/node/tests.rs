@@ -752,15 +752,24 @@ fn a_solve_target_out_of_range_is_refused_and_changes_nothing() {
     assert_eq!(n.world().params().solver.target_error, None);
     let bad = [0.0, -0.05, 100.5, f32::NAN, f32::INFINITY];
     for (k, t) in bad.into_iter().enumerate() {
-        probe.borrow_mut().queued.push(Ok(Input::SetTargetError(Some(t))));
+        probe
+            .borrow_mut()
+            .queued
+            .push(Ok(Input::SetTargetError(Some(t))));
         n.poll_inputs();
         assert_eq!(n.world().params().solver.target_error, None, "{t}");
         assert_eq!(n.status().rejected_inputs, k as u32 + 1, "{t}");
     }
-    probe.borrow_mut().queued.push(Ok(Input::SetTargetError(Some(0.1))));
+    probe
+        .borrow_mut()
+        .queued
+        .push(Ok(Input::SetTargetError(Some(0.1))));
     n.poll_inputs();
     assert_eq!(n.world().params().solver.target_error, Some(0.1));
-    probe.borrow_mut().queued.push(Ok(Input::SetTargetError(None)));
+    probe
+        .borrow_mut()
+        .queued
+        .push(Ok(Input::SetTargetError(None)));
     n.poll_inputs();
     assert_eq!(n.world().params().solver.target_error, None);
     assert_eq!(n.status().rejected_inputs, bad.len() as u32);
