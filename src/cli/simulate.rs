@@ -233,22 +233,23 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
 /// takes.
 fn longest_substep(s: &str) -> Result<f32, String> {
     use fountain::config::node::{LONGEST_SUBSTEPS, LONGEST_SUBSTEPS_TEXT};
-    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
-    if LONGEST_SUBSTEPS.contains(&v) {
-        Ok(v)
-    } else {
-        Err(format!("{v} is not in {LONGEST_SUBSTEPS_TEXT}"))
-    }
+    f32_within(s, LONGEST_SUBSTEPS, LONGEST_SUBSTEPS_TEXT)
 }
 
 /// `--governor-target-error`: the range the node config's `governor.target_error` takes.
 fn target_error(s: &str) -> Result<f32, String> {
     use fountain::config::node::{TARGET_ERRORS, TARGET_ERRORS_TEXT};
+    f32_within(s, TARGET_ERRORS, TARGET_ERRORS_TEXT)
+}
+
+/// A flag's number, refused outside `range` (named `allowed` in the error; NaN is
+/// outside every range).
+fn f32_within(s: &str, range: std::ops::RangeInclusive<f32>, allowed: &str) -> Result<f32, String> {
     let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
-    if TARGET_ERRORS.contains(&v) {
+    if range.contains(&v) {
         Ok(v)
     } else {
-        Err(format!("{v} is not in {TARGET_ERRORS_TEXT}"))
+        Err(format!("{v} is not in {allowed}"))
     }
 }
 
