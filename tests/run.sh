@@ -24,7 +24,7 @@ if [ ${#missing[@]} -gt 0 ]; then
     DEBIAN_FRONTEND=noninteractive $sudo_ apt-get install -y -qq "${missing[@]}"
 fi
 
-echo "== building"
+echo "== building ($(df -h --output=avail . | tail -1 | tr -d ' ') free on the disk of $PWD)"
 cargo build --all-targets --locked
 
 echo "== tests"
@@ -54,3 +54,4 @@ bash tests/peers/setup_env.sh
 
 echo "== colcon workspace (the node and fountain_msgs built with colcon, the install layout, the launch files' command line)"
 bash tests/colcon/test_workspace.sh
+echo "== all passed ($(du -sh target | cut -f1) in target/, $(df -h --output=avail . | tail -1 | tr -d ' ') left on the disk)"
