@@ -2,7 +2,8 @@
 
 use glam::Vec3A;
 
-/// The pump's setting: each particle in the faucet leaves at `speed + jitter · rand()`.
+/// The pump's setting: each particle in the faucet leaves at `speed + jitter · rand()`,
+/// one draw a particle a step ([`unit_random`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pump {
     /// Base exit speed, m/s.
@@ -35,12 +36,13 @@ impl Faucet {
 }
 
 /// A uniform number in `[0, 1)` that depends only on its arguments: the pump's jitter
-/// for one particle in one substep. Counter-based (the SplitMix64 finaliser over a
-/// mixed key), so results do not depend on particle order or thread count.
+/// for one particle in one step (`counter` is the step, so the same for each of the
+/// step's substeps). Counter-based (the SplitMix64 finaliser over a mixed key), so
+/// results do not depend on particle order or thread count.
 #[inline(always)]
-pub fn unit_random(seed: u64, substep: u64, id: u32) -> f32 {
+pub fn unit_random(seed: u64, counter: u64, id: u32) -> f32 {
     let mut z = seed
-        ^ substep.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ counter.wrapping_mul(0x9E37_79B9_7F4A_7C15)
         ^ (id as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);

@@ -220,7 +220,6 @@ impl World {
         }
         self.commit();
         mark(&mut times.commit);
-        self.substeps_done += 1;
         iterations
     }
 
@@ -290,7 +289,7 @@ impl World {
     /// pump off never came to rest: docs/SOLVER.md, "Sleeping water".)
     fn predict(&mut self) {
         let d = self.derived;
-        let (seed, substep, pump) = (self.params.seed, self.substeps_done, self.pump);
+        let (seed, step, pump) = (self.params.seed, self.step, self.pump);
         let faucet = d.faucet.filter(|_| pump.speed + pump.jitter > 0.0);
         let sleeping = self.sleep.as_ref().map(Sleep::view);
         let p = &mut self.particles;
@@ -310,7 +309,7 @@ impl World {
                 if let Some(f) = faucet
                     && f.contains(x)
                 {
-                    let speed = pump.speed + pump.jitter * unit_random(seed, substep, id);
+                    let speed = pump.speed + pump.jitter * unit_random(seed, step, id);
                     vel = Vec3A::new(0.0, 0.0, speed);
                 }
                 *v = vel;
