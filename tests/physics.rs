@@ -286,6 +286,30 @@ fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
 }
 
 #[test]
+fn the_default_fountain_as_shipped_tops_out_at_its_ballistic_height() {
+    // config/fountain.toml itself (its faucet, substeps, target and effects), its pump
+    // held at either end of its 10..15 m/s range: the 15 m/s jet is the one the CFL
+    // limit plans the substeps for.
+    let shipped = fountain::config::load_scene(std::path::Path::new("config/fountain.toml"))
+        .unwrap()
+        .sim;
+    let top = shipped.fountain.speed + shipped.fountain.jitter;
+    for speed in [shipped.fountain.speed, top] {
+        let mut scene = shipped.clone();
+        scene.fountain.speed = speed;
+        scene.fountain.jitter = 0.0;
+        let jet = jet_apex(scene, jet_frames(speed)).unwrap();
+        assert!(
+            jet.error().abs() < 0.05,
+            "{speed} m/s from the default faucet: apex {:.3} m, ballistic {:.3} m ({:+.1} %)",
+            jet.apex,
+            jet.ballistic,
+            100.0 * jet.error()
+        );
+    }
+}
+
+#[test]
 fn energy_never_grows_in_a_closed_box() {
     // At 16 iterations too: a stiffer solve must not create energy either. On
     // frictionless walls, so that nothing else removes what the solver might add; and
