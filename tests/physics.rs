@@ -125,10 +125,20 @@ fn check_jet_at(speed: f32, iterations: u32, substeps: u32, effects: EffectRate)
     };
     let mut scene = r.apply(&jet_scene(speed));
     scene.time.effects = effects;
+    check_apex(
+        scene,
+        speed,
+        &format!("at {iterations} iterations, {substeps} substeps, effects every {effects:?}"),
+    );
+}
+
+/// Runs the jet of `scene` at its pump's `speed` and asserts that its steady apex is
+/// within 5 % of the ballistic height; `how` says what the scene was in the message.
+fn check_apex(scene: SceneParams, speed: f32, how: &str) {
     let jet = jet_apex(scene, jet_frames(speed)).unwrap();
     assert!(
         jet.error().abs() < 0.05,
-        "{speed} m/s at {iterations} iterations, {substeps} substeps, effects every {effects:?}: apex {:.3} m, ballistic {:.3} m ({:+.1} %)",
+        "{speed} m/s {how}: apex {:.3} m, ballistic {:.3} m ({:+.1} %)",
         jet.apex,
         jet.ballistic,
         100.0 * jet.error()
@@ -259,12 +269,10 @@ fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
         s
     };
     for speed in [6.0, 10.0] {
-        let jet = jet_apex(as_shipped(jet_scene(speed)), jet_frames(speed)).unwrap();
-        assert!(
-            jet.error().abs() < 0.05,
-            "{speed} m/s stopped at {target:?} %: apex {:.3} m, ballistic {:.3} m",
-            jet.apex,
-            jet.ballistic
+        check_apex(
+            as_shipped(jet_scene(speed)),
+            speed,
+            &format!("stopped at {target:?} %"),
         );
     }
     // A pool as shallow as the fountain's (0.3 m) meets the target early, and still
@@ -298,14 +306,7 @@ fn the_default_fountain_as_shipped_tops_out_at_its_ballistic_height() {
         let mut scene = shipped.clone();
         scene.fountain.speed = speed;
         scene.fountain.jitter = 0.0;
-        let jet = jet_apex(scene, jet_frames(speed)).unwrap();
-        assert!(
-            jet.error().abs() < 0.05,
-            "{speed} m/s from the default faucet: apex {:.3} m, ballistic {:.3} m ({:+.1} %)",
-            jet.apex,
-            jet.ballistic,
-            100.0 * jet.error()
-        );
+        check_apex(scene, speed, "from the default fountain as shipped");
     }
 }
 
