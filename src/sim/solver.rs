@@ -889,3 +889,60 @@ mod xsph_tests {
         );
     }
 }
+
+#[cfg(test)]
+mod pump_tests {
+    use std::collections::BTreeMap;
+
+    use super::super::World;
+
+    /// Each faucet particle's speed as `predict` sets it, by particle id.
+    fn faucet_speeds(w: &mut World) -> BTreeMap<u32, f32> {
+        let faucet = w.derived.faucet.expect("the jet scene has a faucet");
+        w.predict();
+        let p = &w.particles;
+        p.pos
+            .iter()
+            .zip(&p.vel)
+            .zip(&p.id)
+            .filter(|((x, _), _)| faucet.contains(**x))
+            .map(|((_, v), &id)| (id, v.z))
+            .collect()
+    }
+
+    /// The pump's jitter is one draw a particle a step: every substep of a step gives a
+    /// faucet particle the same speed, so the forcing is the same at any substep count
+    /// (it was drawn every substep until 2026-12-18), and the next step draws again.
+    #[test]
+    fn the_pumps_jitter_is_drawn_once_a_step() {
+        let mut scene = crate::physics::jet_scene(6.0);
+        scene.fountain.jitter = 5.0;
+        let mut w = World::new(scene).unwrap();
+        let first = faucet_speeds(&mut w);
+        assert!(first.len() >= 10, "{} particles in the faucet", first.len());
+        assert!(first.values().all(|v| (6.0..11.0).contains(v)), "{first:?}");
+        // The step's first substep, then the second's prediction: the same draws for
+        // every particle still in the faucet.
+        w.substep(false, None, &mut [0; 2], &mut super::StageTimes::default());
+        let (same, redrawn) = compare(&first, &faucet_speeds(&mut w));
+        assert!(same >= 10 && redrawn == 0, "{same} kept, {redrawn} redrawn");
+        // The next step draws again.
+        w.step();
+        let (same, redrawn) = compare(&first, &faucet_speeds(&mut w));
+        assert!(
+            same == 0 && redrawn >= 5,
+            "{same} kept, {redrawn} redrawn a step later"
+        );
+    }
+
+    /// How many of the particles in both `a` and `b` have the same speed in both, and
+    /// how many not.
+    fn compare(a: &BTreeMap<u32, f32>, b: &BTreeMap<u32, f32>) -> (usize, usize) {
+        let both: Vec<bool> = b
+            .iter()
+            .filter_map(|(id, v)| a.get(id).map(|u| u == v))
+            .collect();
+        let same = both.iter().filter(|&&s| s).count();
+        (same, both.len() - same)
+    }
+}
