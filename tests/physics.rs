@@ -127,14 +127,14 @@ fn check_jet_at(speed: f32, iterations: u32, substeps: u32, effects: EffectRate)
     scene.time.effects = effects;
     check_apex(
         scene,
-        speed,
         &format!("at {iterations} iterations, {substeps} substeps, effects every {effects:?}"),
     );
 }
 
-/// Runs the jet of `scene` at its pump's `speed` and asserts that its steady apex is
+/// Runs the jet of `scene` (its pump without jitter) and asserts that its steady apex is
 /// within 5 % of the ballistic height; `how` says what the scene was in the message.
-fn check_apex(scene: SceneParams, speed: f32, how: &str) {
+fn check_apex(scene: SceneParams, how: &str) {
+    let speed = scene.fountain.speed;
     let jet = jet_apex(scene, jet_frames(speed)).unwrap();
     assert!(
         jet.error().abs() < 0.05,
@@ -271,7 +271,6 @@ fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
     for speed in [6.0, 10.0] {
         check_apex(
             as_shipped(jet_scene(speed)),
-            speed,
             &format!("stopped at {target:?} %"),
         );
     }
@@ -306,7 +305,7 @@ fn the_default_fountain_as_shipped_tops_out_at_its_ballistic_height() {
         let mut scene = shipped.clone();
         scene.fountain.speed = speed;
         scene.fountain.jitter = 0.0;
-        check_apex(scene, speed, "from the default fountain as shipped");
+        check_apex(scene, "from the default fountain as shipped");
     }
 }
 
