@@ -81,28 +81,36 @@ fn the_seed_changes_the_jet() {
 }
 
 #[test]
-fn the_portable_path_is_deterministic_at_any_thread_count_too() {
-    let one = run_on(Path::Portable, 1, 30);
-    for threads in [2, 4] {
-        assert!(
-            bits(&one) == bits(&run_on(Path::Portable, threads, 30)),
-            "{threads} threads differ from 1"
-        );
+fn every_path_is_deterministic_at_any_thread_count_too() {
+    // The native path is checked above; here every other one this CPU has.
+    for path in Path::available().into_iter().skip(1) {
+        let one = run_on(path, 1, 30);
+        for threads in [2, 4] {
+            assert!(
+                bits(&one) == bits(&run_on(path, threads, 30)),
+                "{path:?}: {threads} threads differ from 1"
+            );
+        }
     }
 }
 
 #[test]
 fn the_simd_and_portable_paths_agree_to_rounding() {
     // One step: the paths sum in different orders, so they agree to rounding, not bits
-    // (chaotic flow amplifies that over many steps).
-    let simd = run_on(Path::detect(), 2, 1);
+    // (chaotic flow amplifies that over many steps). Every lane path this CPU has.
     let portable = run_on(Path::Portable, 2, 1);
-    for (a, b) in simd.particles.iter().zip(&portable.particles) {
-        let d = glam::Vec3::new(a.x - b.x, a.y - b.y, a.z - b.z).length();
-        assert!(d < 1e-5, "positions differ by {d} m: {a:?} vs {b:?}");
-        assert!(
-            (a.density - b.density).abs() < 1e-2 * a.density.abs().max(1.0),
-            "{a:?} vs {b:?}"
-        );
+    for path in Path::available() {
+        let simd = run_on(path, 2, 1);
+        for (a, b) in simd.particles.iter().zip(&portable.particles) {
+            let d = glam::Vec3::new(a.x - b.x, a.y - b.y, a.z - b.z).length();
+            assert!(
+                d < 1e-5,
+                "{path:?}: positions differ by {d} m: {a:?} vs {b:?}"
+            );
+            assert!(
+                (a.density - b.density).abs() < 1e-2 * a.density.abs().max(1.0),
+                "{path:?}: {a:?} vs {b:?}"
+            );
+        }
     }
 }

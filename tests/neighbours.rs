@@ -108,7 +108,10 @@ fn every_implementation_lists_the_same_neighbours_in_the_same_order() {
             .map(|k| grid.neighbours(k).to_vec())
             .collect::<Vec<_>>()
     };
-    assert_eq!(lists(Path::Portable), lists(Path::detect()));
+    let portable = lists(Path::Portable);
+    for path in Path::available() {
+        assert!(lists(path) == portable, "{path:?} lists other neighbours");
+    }
 }
 
 /// Regression: binning with an f32 reciprocal put two particles 0.9999999 h apart into

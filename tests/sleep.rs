@@ -160,8 +160,8 @@ fn the_pump_wakes_a_sleeping_pool_and_its_jet_is_ballistic() {
 }
 
 /// Falling asleep and waking are the same at one and two threads, on the portable sums
-/// and on the AVX-512 lanes (where this CPU has them; the two paths sum in different
-/// orders, so they agree with each other to rounding, not bits).
+/// and on every lane path this CPU has (the paths sum in different orders, so they agree
+/// with each other to rounding, not bits).
 #[test]
 fn sleeping_and_waking_are_bit_identical_at_any_thread_count_and_path() {
     let run = |threads: usize, path: Path| {
@@ -186,7 +186,7 @@ fn sleeping_and_waking_are_bit_identical_at_any_thread_count_and_path() {
             (slept, position_bits(&world))
         })
     };
-    for path in [Path::detect(), Path::Portable] {
+    for path in Path::available() {
         let one = run(1, path);
         assert!(run(2, path) == one, "{path:?}: two threads differ from one");
     }

@@ -151,7 +151,7 @@ pub struct BenchStepArgs {
     #[arg(long)]
     pub iterations: Option<u32>,
     /// Implementations of the neighbour sums to measure: `native` (the fastest this CPU
-    /// has) and/or `portable`.
+    /// has), `avx512`, `avx2` and/or `portable`.
     #[arg(long, value_delimiter = ',', default_value = "native,portable")]
     pub paths: Vec<PathChoice>,
 }
@@ -159,10 +159,35 @@ pub struct BenchStepArgs {
 /// An implementation of the neighbour sums, as the command line names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PathChoice {
-    /// The fastest this CPU supports (AVX-512 where present).
+    /// The fastest this CPU supports (AVX-512, else AVX2 with FMA, else portable).
     Native,
+    /// The AVX-512F lanes (an error where this CPU lacks them).
+    Avx512,
+    /// The AVX2 + FMA lanes (an error where this CPU lacks them).
+    Avx2,
     /// The portable scalar loops.
     Portable,
+}
+
+impl PathChoice {
+    /// The path this choice names, or why this CPU cannot run it.
+    fn path(self) -> Result<Path> {
+        let available = Path::available();
+        let find = |wanted: fn(&Path) -> bool| available.iter().copied().find(wanted);
+        match self {
+            PathChoice::Native => Some(Path::detect()),
+            PathChoice::Portable => Some(Path::Portable),
+            PathChoice::Avx512 => find(|p| matches!(p, Path::Avx512(_))),
+            PathChoice::Avx2 => find(|p| matches!(p, Path::Avx2(_))),
+        }
+        .with_context(|| {
+            format!(
+                "--paths {}: this CPU does not have it (it has {:?})",
+                format!("{self:?}").to_lowercase(),
+                available
+            )
+        })
+    }
 }
 
 /// Runs the `bench` subcommand `command` names.
@@ -190,10 +215,8 @@ fn bench_step(args: BenchStepArgs) -> Result<()> {
                     seed: None,
                     threads: Some(threads),
                 };
-                let (mut world, _) = load_world(&world_args)?;
-                if choice == PathChoice::Portable {
-                    world = world.with_simd_path(Path::Portable);
-                }
+                let (world, _) = load_world(&world_args)?;
+                let mut world = world.with_simd_path(choice.path()?);
                 if let Some(it) = args.iterations {
                     world.set_iterations(it)?;
                 }

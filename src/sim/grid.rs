@@ -14,7 +14,7 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
-use super::simd::{self, Path};
+use super::simd::{self, Path, StagedScan};
 
 /// Particles per neighbour block (the solver's parallel work items are a quarter of one).
 pub const BLOCK: usize = 1024;
@@ -91,7 +91,7 @@ pub struct Grid {
     /// `perm[k]` = input index of the `k`-th particle in cell order.
     perm: Vec<u32>,
     blocks: Vec<NeighbourBlock>,
-    /// The sorted positions' x, y and z as three arrays (the AVX-512 scan's source):
+    /// The sorted positions' x, y and z as three arrays (the lane scans' source):
     /// staging a cell's candidates from them is three slice copies a run.
     columns: simd::Columns,
     /// Particle counts per cube of 2 × 2 × 2 cells (scratch of `filled_volume`).
@@ -190,7 +190,7 @@ impl Grid {
         let nblocks = n.div_ceil(BLOCK);
         self.blocks.resize_with(nblocks, NeighbourBlock::default);
         let mut blocks = std::mem::take(&mut self.blocks);
-        if matches!(path, Path::Avx512(_)) {
+        if path != Path::Portable {
             self.columns.fill(sorted);
         }
         let this = &*self;
@@ -207,22 +207,9 @@ impl Grid {
                 // The path is matched once per block; each arm's loop calls its scan directly.
                 match path {
                     #[cfg(target_arch = "x86_64")]
-                    Path::Avx512(cpu) => {
-                        let mut staged = None;
-                        for (i, &xi) in (lo..hi).zip(&sorted[lo..hi]) {
-                            if skip(i) {
-                                block.start.push(block.list.len() as u32);
-                                continue;
-                            }
-                            let key = this.sorted_keys[i];
-                            if staged != Some(key) {
-                                block.stage.fill(&this.columns, &this.stencil_runs(i));
-                                staged = Some(key);
-                            }
-                            block.stage.scan(cpu, xi, i, this.h2, &mut block.list);
-                            block.start.push(block.list.len() as u32);
-                        }
-                    }
+                    Path::Avx512(cpu) => this.scan_staged(cpu, sorted, lo..hi, &skip, block),
+                    #[cfg(target_arch = "x86_64")]
+                    Path::Avx2(cpu) => this.scan_staged(cpu, sorted, lo..hi, &skip, block),
                     _ => {
                         for i in lo..hi {
                             if skip(i) {
@@ -237,6 +224,32 @@ impl Grid {
                 }
             });
         self.blocks = blocks;
+    }
+
+    /// The lists of the particles `range` (in cell order) into `block`, scanned from a
+    /// [`Stage`](simd::Stage) of each cell's candidates on the lanes of `cpu`.
+    fn scan_staged(
+        &self,
+        cpu: impl StagedScan,
+        sorted: &[Vec3A],
+        range: std::ops::Range<usize>,
+        skip: &(impl Fn(usize) -> bool + Sync),
+        block: &mut NeighbourBlock,
+    ) {
+        let mut staged = None;
+        for (i, &xi) in range.clone().zip(&sorted[range]) {
+            if skip(i) {
+                block.start.push(block.list.len() as u32);
+                continue;
+            }
+            let key = self.sorted_keys[i];
+            if staged != Some(key) {
+                block.stage.fill(&self.columns, &self.stencil_runs(i));
+                staged = Some(key);
+            }
+            cpu.scan(&block.stage, xi, i, self.h2, &mut block.list);
+            block.start.push(block.list.len() as u32);
+        }
     }
 
     /// The 9 contiguous runs of sorted particles that make up the 27 cells around

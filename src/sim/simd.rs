@@ -1,19 +1,22 @@
-//! Every neighbour sum, each with its portable version and its explicit AVX-512 one
-//! (16 neighbours a lane group) side by side: the density/λ sums and the position
-//! correction, the curl (with XSPH fused) and the confinement gradient, XSPH alone, and
-//! the neighbour scan. The AVX-512 lane loops (the crate's only `unsafe` in `sim`) are in
-//! [`avx512`]; the passes call them through the [`Sums`] impl of the [`Avx512`] proof
-//! (the scan through [`Stage`]), which is safe.
+//! Every neighbour sum, each with its portable version and two explicit vector ones side
+//! by side: the density/λ sums and the position correction, the curl (with XSPH fused)
+//! and the confinement gradient, XSPH alone, and the neighbour scan. The lane loops (the
+//! crate's only `unsafe` in `sim`) are in [`avx512`] (16 neighbours a lane group) and
+//! [`avx2`] (8, with FMA: the x86-64 CPUs without AVX-512, most AMD before Zen 4 among
+//! them); the passes call them through the [`Sums`] impls of the [`Avx512`] and [`Avx2`]
+//! proofs (the scan through [`StagedScan`]), which are safe.
 //!
 //! The lane loops are bound by throughput, not latency: two particles' chunks
 //! interleaved, and an estimated reciprocal square root (one Newton step) in place of the
 //! exact root and division, were each no faster (measured 2026-12-17); the gathers and
 //! the half-empty last chunk of each list are what they spend. The portable loops, which
-//! the compiler does not vectorise across neighbours, take about twice as long.
+//! the compiler does not vectorise across neighbours, take about twice as long as the
+//! AVX-512 ones (docs/SOLVER.md, "Lanes and threads", has the AVX2 lanes' figures).
 //!
 //! Which path runs is decided once per world from the CPU ([`Path::detect`]); each path
-//! is deterministic on its own (same machine, any thread count), and the two agree to
-//! rounding, not bit for bit: the lane sums add in another order.
+//! is deterministic on its own (same machine, any thread count), and they agree to
+//! rounding, not bit for bit: the lane sums add in other orders. The neighbour scan is
+//! exact on every path: the same lists in the same order.
 
 use glam::Vec3A;
 
@@ -22,13 +25,16 @@ use glam::Vec3A;
 pub enum Path {
     /// Portable scalar loops.
     Portable,
+    /// AVX2 with FMA, 8 neighbours at a time, with the proof that this CPU has them.
+    Avx2(Avx2),
     /// AVX-512F, 16 neighbours at a time, with the proof that this CPU has it.
     Avx512(Avx512),
 }
 
 /// Proof that the CPU running this process supports AVX-512F: only [`Path::detect`]
-/// makes one, so a `Path::Avx512` cannot be asked for on a CPU without it, and the lane
-/// loops behind it are safe to call (their neighbour indices are checked in the lanes).
+/// and [`Path::available`] make one, so a `Path::Avx512` cannot be asked for on a CPU
+/// without it, and the lane loops behind it are safe to call (their neighbour indices are
+/// checked in the lanes).
 ///
 /// ```compile_fail
 /// // Outside `sim::simd` the proof cannot be forged:
@@ -39,15 +45,40 @@ pub struct Avx512 {
     _detected: (),
 }
 
+/// Proof that the CPU running this process supports AVX2 and FMA, as [`Avx512`] is for
+/// AVX-512F.
+///
+/// ```compile_fail
+/// let forged = fountain::sim::simd::Avx2 { _detected: () };
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Avx2 {
+    _detected: (),
+}
+
 impl Path {
-    /// The fastest path this CPU supports. (Choosing the portable one is the caller's:
-    /// `World::with_simd_path`, `fountain bench step --paths portable`.)
+    /// The fastest path this CPU supports. (Choosing another is the caller's:
+    /// `World::with_simd_path`, `fountain bench step --paths avx2,portable`.)
     pub fn detect() -> Self {
+        Self::available()[0]
+    }
+
+    /// Every path this CPU supports, fastest first; the portable one is always last.
+    pub fn available() -> Vec<Self> {
+        let mut paths = Vec::with_capacity(3);
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return Path::Avx512(Avx512 { _detected: () });
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                paths.push(Path::Avx512(Avx512 { _detected: () }));
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                paths.push(Path::Avx2(Avx2 { _detected: () }));
+            }
         }
-        Path::Portable
+        paths.push(Path::Portable);
+        paths
     }
 }
 
@@ -55,6 +86,7 @@ impl std::fmt::Debug for Path {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Path::Portable => "Portable",
+            Path::Avx2(_) => "Avx2",
             Path::Avx512(_) => "Avx512",
         })
     }
@@ -404,80 +436,100 @@ impl Sums for Portable {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-impl Sums for Avx512 {
-    #[inline]
-    fn lambda(self, pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> LambdaSums {
-        // SAFETY: `self` exists only where `Path::detect` found AVX-512F (the neighbour
-        // indices are checked in the lanes).
-        unsafe { avx512::lambda_sums(pos, i, nbrs, h, h2) }
-    }
-    #[inline]
-    fn correction<const TENSILE: bool>(
-        self,
-        pos: &[Vec3A],
-        lambda: &[f32],
-        i: usize,
-        nbrs: &[u32],
-        c: &Correction,
-        n: u32,
-    ) -> Vec3A {
-        assert!(
-            !TENSILE || n == 4,
-            "the lanes take s_corr's exponent 4 only"
-        );
-        assert!(
-            lambda.len() >= pos.len(),
-            "fewer multipliers than particles"
-        );
-        // SAFETY: as in `lambda`; `λ_j` is gathered only at indices the lanes checked
-        // against `pos.len() ≤ lambda.len()`.
-        unsafe { avx512::correction_sum::<TENSILE>(pos, lambda, i, nbrs, c) }
-    }
-    #[inline]
-    fn curl<const XSPH: bool>(
-        self,
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        i: usize,
-        nbrs: &[u32],
-        h: f32,
-        h2: f32,
-    ) -> CurlSums {
-        assert!(vel.len() >= pos.len());
-        // SAFETY: `self` exists only where `Path::detect` found AVX-512F; lengths checked
-        // (the neighbour indices are checked in the lanes).
-        unsafe { avx512::curl_sum::<XSPH>(pos, vel, i, nbrs, h, h2) }
-    }
-    #[inline]
-    fn eta(
-        self,
-        pos: &[Vec3A],
-        omega_len: &[f32],
-        i: usize,
-        nbrs: &[u32],
-        h: f32,
-        h2: f32,
-    ) -> Vec3A {
-        assert!(omega_len.len() >= pos.len());
-        // SAFETY: as in `curl`.
-        unsafe { avx512::eta_sum(pos, omega_len, i, nbrs, h, h2) }
-    }
-    #[inline]
-    fn xsph(
-        self,
-        pos: &[Vec3A],
-        vel: &[Vec3A],
-        i: usize,
-        nbrs: &[u32],
-        h: f32,
-        h2: f32,
-    ) -> (Vec3A, f32) {
-        assert!(vel.len() >= pos.len());
-        // SAFETY: as in `curl`.
-        unsafe { avx512::xsph_sum(pos, vel, i, nbrs, h, h2) }
-    }
+/// The [`Sums`] of a lane proof, calling its module's lane loops: the same checks and
+/// the same safety argument for [`Avx512`] and [`Avx2`].
+macro_rules! lane_sums {
+    ($proof:ty, $lanes:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        impl Sums for $proof {
+            #[inline]
+            fn lambda(self, pos: &[Vec3A], i: usize, nbrs: &[u32], h: f32, h2: f32) -> LambdaSums {
+                // SAFETY: `self` exists only where `Path::available` found the CPU to
+                // have the lanes' features (the neighbour indices are checked in the lanes).
+                unsafe { $lanes::lambda_sums(pos, i, nbrs, h, h2) }
+            }
+            #[inline]
+            fn correction<const TENSILE: bool>(
+                self,
+                pos: &[Vec3A],
+                lambda: &[f32],
+                i: usize,
+                nbrs: &[u32],
+                c: &Correction,
+                n: u32,
+            ) -> Vec3A {
+                assert!(
+                    !TENSILE || n == 4,
+                    "the lanes take s_corr's exponent 4 only"
+                );
+                assert!(
+                    lambda.len() >= pos.len(),
+                    "fewer multipliers than particles"
+                );
+                // SAFETY: as in `lambda`; `λ_j` is gathered only at indices the lanes
+                // checked against `pos.len() ≤ lambda.len()`.
+                unsafe { $lanes::correction_sum::<TENSILE>(pos, lambda, i, nbrs, c) }
+            }
+            #[inline]
+            fn curl<const XSPH: bool>(
+                self,
+                pos: &[Vec3A],
+                vel: &[Vec3A],
+                i: usize,
+                nbrs: &[u32],
+                h: f32,
+                h2: f32,
+            ) -> CurlSums {
+                assert!(vel.len() >= pos.len());
+                // SAFETY: as in `lambda`; lengths checked (the neighbour indices are
+                // checked in the lanes).
+                unsafe { $lanes::curl_sum::<XSPH>(pos, vel, i, nbrs, h, h2) }
+            }
+            #[inline]
+            fn eta(
+                self,
+                pos: &[Vec3A],
+                omega_len: &[f32],
+                i: usize,
+                nbrs: &[u32],
+                h: f32,
+                h2: f32,
+            ) -> Vec3A {
+                assert!(omega_len.len() >= pos.len());
+                // SAFETY: as in `curl`.
+                unsafe { $lanes::eta_sum(pos, omega_len, i, nbrs, h, h2) }
+            }
+            #[inline]
+            fn xsph(
+                self,
+                pos: &[Vec3A],
+                vel: &[Vec3A],
+                i: usize,
+                nbrs: &[u32],
+                h: f32,
+                h2: f32,
+            ) -> (Vec3A, f32) {
+                assert!(vel.len() >= pos.len());
+                // SAFETY: as in `curl`.
+                unsafe { $lanes::xsph_sum(pos, vel, i, nbrs, h, h2) }
+            }
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        impl StagedScan for $proof {
+            #[inline]
+            fn scan(self, stage: &Stage, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>) {
+                // SAFETY: `self` exists only where `Path::available` found the lanes'
+                // features; `Stage::fill` pads every array of the stage to the same
+                // multiple of `Stage::LANES`, a multiple of every path's lane count.
+                unsafe { $lanes::scan_stage(stage, xi, i, h2, out) }
+            }
+        }
+    };
 }
+
+lane_sums!(Avx512, avx512);
+lane_sums!(Avx2, avx2);
 
 // ---------------------------------------------------------------------------------------
 // The neighbour scan.
@@ -579,18 +631,13 @@ pub(crate) fn scan_runs(
     }
 }
 
-impl Stage {
-    /// [`scan_runs`] over the staged candidates, 16 a time: the same neighbours in the
-    /// same order. `cpu` proves the CPU has AVX-512F; [`Stage::fill`] keeps the arrays
-    /// padded to whole lane groups, which is all the lane loop needs.
-    #[cfg(target_arch = "x86_64")]
-    #[inline]
-    pub(crate) fn scan(&self, cpu: Avx512, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>) {
-        let _ = cpu;
-        // SAFETY: `cpu` exists only where `Path::detect` found AVX-512F; `fill` pads every
-        // array of the stage to the same multiple of 16.
-        unsafe { avx512::scan_stage(self, xi, i, h2, out) }
-    }
+/// [`scan_runs`] over a [`Stage`]'s candidates, a lane group at a time: the same
+/// neighbours in the same order. Implemented by the lane proofs ([`Avx512`], [`Avx2`]);
+/// [`Stage::fill`] keeps the arrays padded to whole lane groups, which is all the lane
+/// loops need.
+pub(crate) trait StagedScan: Copy + Send + Sync {
+    /// Appends to `out` every staged candidate but `i` within `√h2` of `xi`, in order.
+    fn scan(self, stage: &Stage, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -1041,6 +1088,490 @@ pub(crate) mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2 {
+    //! The AVX2 + FMA lane loops: [`super::avx512`]'s, 8 lanes wide, with vector masks
+    //! (all-ones lanes) where AVX-512 has mask registers, and a table of permutations
+    //! where it has a compress-store. Callers must have checked [`super::Path::Avx2`].
+
+    use super::{Correction, CurlSums, LambdaSums};
+    use glam::Vec3A;
+    use std::arch::x86_64::*;
+
+    /// Lanes in a group.
+    const LANES: usize = 8;
+
+    /// Gathers x, y, z of the `mask` lanes' elements of a `Vec3A` array (dead lanes 0).
+    ///
+    /// # Safety
+    /// Every live index must address an element of the array at `base`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn gather_xyz(
+        base: *const f32,
+        idx: __m256i,
+        mask: __m256,
+    ) -> (__m256, __m256, __m256) {
+        // A Vec3A is four f32: element j's x is at float offset 4j.
+        let off = _mm256_slli_epi32::<2>(idx);
+        let zero = _mm256_setzero_ps();
+        // SAFETY: the caller's contract; a masked-off lane is not read.
+        unsafe {
+            (
+                _mm256_mask_i32gather_ps::<4>(zero, base, off, mask),
+                _mm256_mask_i32gather_ps::<4>(zero, base.add(1), off, mask),
+                _mm256_mask_i32gather_ps::<4>(zero, base.add(2), off, mask),
+            )
+        }
+    }
+
+    /// Gathers the `mask` lanes' elements of an `f32` array (dead lanes 0).
+    ///
+    /// # Safety
+    /// As [`gather_xyz`].
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn gather_f32(base: *const f32, idx: __m256i, mask: __m256) -> __m256 {
+        // SAFETY: the caller's contract.
+        unsafe { _mm256_mask_i32gather_ps::<4>(_mm256_setzero_ps(), base, idx, mask) }
+    }
+
+    /// The first 8 (or fewer) indices of `chunk`, and the mask of those below `len`
+    /// (compared unsigned: an index of 2³¹ or more is dead too).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub fn load_indices(chunk: &[u32], len: usize) -> (__m256, __m256i) {
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let room = _mm256_cmpgt_epi32(_mm256_set1_epi32(chunk.len().min(LANES) as i32), lane);
+        // SAFETY: `room` covers only elements of `chunk`; a masked-off lane is not read.
+        let idx = unsafe { _mm256_maskload_epi32(chunk.as_ptr() as *const i32, room) };
+        // idx < len, unsigned: flip the sign bits and compare signed.
+        let sign = _mm256_set1_epi32(i32::MIN);
+        let bound = _mm256_set1_epi32(len.min(u32::MAX as usize) as u32 as i32);
+        let below = _mm256_cmpgt_epi32(_mm256_xor_si256(bound, sign), _mm256_xor_si256(idx, sign));
+        (_mm256_castsi256_ps(_mm256_and_si256(room, below)), idx)
+    }
+
+    /// One accumulator's 8 lanes folded to 4: the upper half added to the lower.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn fold(v: __m256) -> __m128 {
+        _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v))
+    }
+
+    /// Sums each of four accumulators across its lanes, all four at once: a fold of the
+    /// halves, then two horizontal adds (a fixed order: deterministic).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub fn reduce4(a: __m256, b: __m256, c: __m256, d: __m256) -> [f32; 4] {
+        let ab = _mm_hadd_ps(fold(a), fold(b));
+        let cd = _mm_hadd_ps(fold(c), fold(d));
+        let mut out = [0.0f32; 4];
+        // SAFETY: `out` holds four f32.
+        unsafe { _mm_storeu_ps(out.as_mut_ptr(), _mm_hadd_ps(ab, cd)) };
+        out
+    }
+
+    /// Sums each of three accumulators across its lanes ([`reduce4`]).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub fn reduce3(x: __m256, y: __m256, z: __m256) -> Vec3A {
+        let [x, y, z, _] = reduce4(x, y, z, _mm256_setzero_ps());
+        Vec3A::new(x, y, z)
+    }
+
+    /// `x_i − x_j` for 8 neighbours, and `r²`.
+    pub struct Delta {
+        /// x component.
+        pub x: __m256,
+        /// y component.
+        pub y: __m256,
+        /// z component.
+        pub z: __m256,
+        /// Squared distance.
+        pub r2: __m256,
+    }
+
+    /// Particle `i` and the kernel radius, broadcast to 8 lanes.
+    pub struct Lanes {
+        x: __m256,
+        y: __m256,
+        z: __m256,
+        h: __m256,
+        h2: __m256,
+    }
+
+    impl Lanes {
+        /// Broadcasts `xi`, `h` and `h²`.
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        pub fn new(xi: Vec3A, h: f32, h2: f32) -> Self {
+            Self {
+                x: _mm256_set1_ps(xi.x),
+                y: _mm256_set1_ps(xi.y),
+                z: _mm256_set1_ps(xi.z),
+                h: _mm256_set1_ps(h),
+                h2: _mm256_set1_ps(h2),
+            }
+        }
+
+        /// Loads up to 8 neighbour indices and their offsets from particle `i`: the
+        /// live-lane mask, the indices and the offsets. Lanes whose index is not below
+        /// `pos.len()` stay dead (never read), as in [`super::avx512::Lanes::load`].
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        pub fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__m256, __m256i, Delta) {
+            let (live, idx) = load_indices(chunk, pos.len());
+            // SAFETY: the gather reads only lanes whose index was checked against
+            // `pos.len()`.
+            let (xj, yj, zj) = unsafe { gather_xyz(pos.as_ptr() as *const f32, idx, live) };
+            let (x, y, z) = (
+                _mm256_sub_ps(self.x, xj),
+                _mm256_sub_ps(self.y, yj),
+                _mm256_sub_ps(self.z, zj),
+            );
+            let r2 = _mm256_fmadd_ps(z, z, _mm256_fmadd_ps(y, y, _mm256_mul_ps(x, x)));
+            (live, idx, Delta { x, y, z, r2 })
+        }
+
+        /// `(h² − r²)³` where `r < h`, else 0.
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        pub fn poly6(&self, live: __m256, d: &Delta) -> __m256 {
+            let inside = _mm256_and_ps(live, _mm256_cmp_ps::<_CMP_LT_OQ>(d.r2, self.h2));
+            let q = _mm256_sub_ps(self.h2, d.r2);
+            _mm256_and_ps(inside, _mm256_mul_ps(_mm256_mul_ps(q, q), q))
+        }
+
+        /// `((h − r)²/r, (h − r)²)` where `0 < r < h`, else 0.
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        pub fn spiky(&self, live: __m256, d: &Delta) -> (__m256, __m256) {
+            let (f, hr2, _) = self.spiky_density(live, d);
+            (f, hr2)
+        }
+
+        /// [`Self::spiky`] and the spiky density's `(h − r)³` where `r < h` (a
+        /// neighbour on the same point counts `h³`), else 0, from one square root.
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        pub fn spiky_density(&self, live: __m256, d: &Delta) -> (__m256, __m256, __m256) {
+            let zero = _mm256_setzero_ps();
+            let inside = _mm256_and_ps(live, _mm256_cmp_ps::<_CMP_LT_OQ>(d.r2, self.h2));
+            let apart = _mm256_and_ps(inside, _mm256_cmp_ps::<_CMP_GT_OQ>(d.r2, zero));
+            let r = _mm256_sqrt_ps(d.r2);
+            let hr = _mm256_sub_ps(self.h, r);
+            let hr2_in = _mm256_and_ps(inside, _mm256_mul_ps(hr, hr));
+            let w = _mm256_mul_ps(hr2_in, hr);
+            let hr2 = _mm256_and_ps(apart, hr2_in);
+            // 0/0 where r = 0 is NaN, and the mask clears it.
+            (_mm256_and_ps(apart, _mm256_div_ps(hr2, r)), hr2, w)
+        }
+    }
+
+    /// [`super::lambda_sums`], 8 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA (the [`super::Avx2`] proof).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn lambda_sums(
+        pos: &[Vec3A],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> LambdaSums {
+        let l = Lanes::new(pos[i], h, h2);
+        let zero = _mm256_setzero_ps();
+        let (mut w, mut gx, mut gy, mut gz, mut g2) = (zero, zero, zero, zero, zero);
+        for chunk in nbrs.chunks(LANES) {
+            let (live, _, d) = l.load(pos, chunk);
+            let (f, hr2, wd) = l.spiky_density(live, &d);
+            w = _mm256_add_ps(w, wd);
+            gx = _mm256_fmadd_ps(f, d.x, gx);
+            gy = _mm256_fmadd_ps(f, d.y, gy);
+            gz = _mm256_fmadd_ps(f, d.z, gz);
+            g2 = _mm256_fmadd_ps(hr2, hr2, g2);
+        }
+        let [gx, gy, gz, w] = reduce4(gx, gy, gz, w);
+        let [g2, _, _, _] = reduce4(g2, zero, zero, zero);
+        LambdaSums {
+            w,
+            grad: Vec3A::new(gx, gy, gz),
+            grad2: g2,
+        }
+    }
+
+    /// [`super::correction_sum`] (`s_corr` exponent 4 only), 8 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA, and `lambda` must be at least as long as `pos`
+    /// ([`super::Sums::correction`] for [`super::Avx2`] checks both).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn correction_sum<const TENSILE: bool>(
+        pos: &[Vec3A],
+        lambda: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        c: &Correction,
+    ) -> Vec3A {
+        let l = Lanes::new(pos[i], c.h, c.h2);
+        let zero = _mm256_setzero_ps();
+        let vk = _mm256_set1_ps(c.k);
+        let (vinv, floor) = (_mm256_set1_ps(c.inv_q_dq), _mm256_set1_ps(1e-9));
+        let t_rest = _mm256_set1_ps(c.t_rest);
+        let li = _mm256_set1_ps(lambda[i]);
+        let (mut px, mut py, mut pz) = (zero, zero, zero);
+        for chunk in nbrs.chunks(LANES) {
+            let (live, idx, d) = l.load(pos, chunk);
+            let (f, _) = l.spiky(live, &d);
+            // SAFETY: the live lanes' indices are below `pos.len() ≤ lambda.len()`.
+            let lj = unsafe { gather_f32(lambda.as_ptr(), idx, live) };
+            let mut coeff = _mm256_add_ps(li, lj);
+            if TENSILE {
+                let q = _mm256_sub_ps(l.h2, d.r2);
+                let x = _mm256_max_ps(
+                    _mm256_mul_ps(_mm256_mul_ps(_mm256_mul_ps(q, q), q), vinv),
+                    floor,
+                );
+                let x2 = _mm256_mul_ps(x, x);
+                let t = _mm256_max_ps(_mm256_sub_ps(_mm256_mul_ps(x2, x2), t_rest), zero);
+                coeff = _mm256_fnmadd_ps(vk, t, coeff);
+            }
+            let f = _mm256_mul_ps(coeff, f);
+            px = _mm256_fmadd_ps(f, d.x, px);
+            py = _mm256_fmadd_ps(f, d.y, py);
+            pz = _mm256_fmadd_ps(f, d.z, pz);
+        }
+        reduce3(px, py, pz)
+    }
+
+    /// `v_j − v_i` for the live lanes of a chunk.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA; every live index must address `vel`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn relative_velocity(
+        vel: &[Vec3A],
+        vi: &[__m256; 3],
+        idx: __m256i,
+        live: __m256,
+    ) -> (__m256, __m256, __m256) {
+        // SAFETY: the caller's contract.
+        let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
+        (
+            _mm256_sub_ps(vx, vi[0]),
+            _mm256_sub_ps(vy, vi[1]),
+            _mm256_sub_ps(vz, vi[2]),
+        )
+    }
+
+    /// `v_i` broadcast to 8 lanes, x, y, z.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn broadcast(v: Vec3A) -> [__m256; 3] {
+        [
+            _mm256_set1_ps(v.x),
+            _mm256_set1_ps(v.y),
+            _mm256_set1_ps(v.z),
+        ]
+    }
+
+    /// [`super::curl_sum`], 8 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA, and `vel` must be at least as long as `pos`
+    /// ([`super::Sums::curl`] for [`super::Avx2`] checks both).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn curl_sum<const XSPH: bool>(
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> CurlSums {
+        let l = Lanes::new(pos[i], h, h2);
+        let vi = broadcast(vel[i]);
+        let zero = _mm256_setzero_ps();
+        let (mut ox, mut oy, mut oz) = (zero, zero, zero);
+        let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
+        for chunk in nbrs.chunks(LANES) {
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
+            let (ux, uy, uz) = unsafe { relative_velocity(vel, &vi, idx, live) };
+            let (f, _, wd) = l.spiky_density(live, &d);
+            let (gx, gy, gz) = (
+                _mm256_mul_ps(f, d.x),
+                _mm256_mul_ps(f, d.y),
+                _mm256_mul_ps(f, d.z),
+            );
+            // g × u; lanes outside the kernel have f = 0, so g = 0.
+            ox = _mm256_add_ps(ox, _mm256_fmsub_ps(gy, uz, _mm256_mul_ps(gz, uy)));
+            oy = _mm256_add_ps(oy, _mm256_fmsub_ps(gz, ux, _mm256_mul_ps(gx, uz)));
+            oz = _mm256_add_ps(oz, _mm256_fmsub_ps(gx, uy, _mm256_mul_ps(gy, ux)));
+            if XSPH {
+                let w = l.poly6(live, &d);
+                ws = _mm256_add_ps(ws, wd);
+                ax = _mm256_fmadd_ps(w, ux, ax);
+                ay = _mm256_fmadd_ps(w, uy, ay);
+                az = _mm256_fmadd_ps(w, uz, az);
+            }
+        }
+        let omega = reduce3(ox, oy, oz);
+        if XSPH {
+            let [dx, dy, dz, w] = reduce4(ax, ay, az, ws);
+            CurlSums {
+                omega,
+                dv: Vec3A::new(dx, dy, dz),
+                w,
+            }
+        } else {
+            CurlSums {
+                omega,
+                dv: Vec3A::ZERO,
+                w: 0.0,
+            }
+        }
+    }
+
+    /// [`super::eta_sum`], 8 lanes at a time.
+    ///
+    /// # Safety
+    /// As [`curl_sum`], with `omega_len` for `vel` ([`super::Sums::eta`] for [`super::Avx2`]).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn eta_sum(
+        pos: &[Vec3A],
+        omega_len: &[f32],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> Vec3A {
+        let l = Lanes::new(pos[i], h, h2);
+        let wi = _mm256_set1_ps(omega_len[i]);
+        let zero = _mm256_setzero_ps();
+        let (mut ex, mut ey, mut ez) = (zero, zero, zero);
+        for chunk in nbrs.chunks(LANES) {
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `omega_len` is as long (the contract).
+            let wj = unsafe { gather_f32(omega_len.as_ptr(), idx, live) };
+            let (f, _) = l.spiky(live, &d);
+            let s = _mm256_mul_ps(_mm256_sub_ps(wj, wi), f);
+            ex = _mm256_fmadd_ps(s, d.x, ex);
+            ey = _mm256_fmadd_ps(s, d.y, ey);
+            ez = _mm256_fmadd_ps(s, d.z, ez);
+        }
+        reduce3(ex, ey, ez)
+    }
+
+    /// [`super::xsph_sum`], 8 lanes at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA, and `vel` must be at least as long as `pos`
+    /// ([`super::Sums::xsph`] for [`super::Avx2`] checks both).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn xsph_sum(
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        i: usize,
+        nbrs: &[u32],
+        h: f32,
+        h2: f32,
+    ) -> (Vec3A, f32) {
+        let l = Lanes::new(pos[i], h, h2);
+        let vi = broadcast(vel[i]);
+        let zero = _mm256_setzero_ps();
+        let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
+        for chunk in nbrs.chunks(LANES) {
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
+            let (ux, uy, uz) = unsafe { relative_velocity(vel, &vi, idx, live) };
+            let w = l.poly6(live, &d);
+            let (_, _, wd) = l.spiky_density(live, &d);
+            ws = _mm256_add_ps(ws, wd);
+            ax = _mm256_fmadd_ps(w, ux, ax);
+            ay = _mm256_fmadd_ps(w, uy, ay);
+            az = _mm256_fmadd_ps(w, uz, az);
+        }
+        let [ax, ay, az, w] = reduce4(ax, ay, az, ws);
+        (Vec3A::new(ax, ay, az), w)
+    }
+
+    /// For each 8-bit mask of kept lanes, the permutation that moves the kept lanes to
+    /// the front in their order: AVX2's stand-in for a compress-store.
+    const COMPRESS: [[u32; 8]; 256] = {
+        let mut table = [[0u32; 8]; 256];
+        let mut mask = 0;
+        while mask < 256 {
+            let (mut lane, mut kept) = (0, 0);
+            while lane < 8 {
+                if mask & (1 << lane) != 0 {
+                    table[mask][kept] = lane as u32;
+                    kept += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        table
+    };
+
+    /// Appends to `out` every staged candidate (but `i`) within `√h2` of `xi`, in order:
+    /// 8 candidates a time, the kept ones moved to the front by [`COMPRESS`] and all 8
+    /// stored, of which the kept are counted.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA; the stage's arrays must be padded to a multiple
+    /// of 8 (as [`super::Stage::fill`] leaves them, to 16).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn scan_stage(st: &super::Stage, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>) {
+        let (xi_x, xi_y, xi_z) = (
+            _mm256_set1_ps(xi.x),
+            _mm256_set1_ps(xi.y),
+            _mm256_set1_ps(xi.z),
+        );
+        let vh2 = _mm256_set1_ps(h2);
+        let self_idx = _mm256_set1_epi32(i as i32);
+        let n = st.idx.len();
+        debug_assert!(n.is_multiple_of(LANES));
+        out.reserve(n);
+        let mut k = 0;
+        while k < n {
+            // SAFETY: `k + 8 <= n` for every array of the stage (padded); `out` has room
+            // for 8 past its length while at most `k` of the `n` reserved are kept, and
+            // `set_len` counts only the kept ones.
+            unsafe {
+                let xj = _mm256_loadu_ps(st.x.as_ptr().add(k));
+                let yj = _mm256_loadu_ps(st.y.as_ptr().add(k));
+                let zj = _mm256_loadu_ps(st.z.as_ptr().add(k));
+                let idx = _mm256_loadu_si256(st.idx.as_ptr().add(k) as *const __m256i);
+                let (dx, dy, dz) = (
+                    _mm256_sub_ps(xi_x, xj),
+                    _mm256_sub_ps(xi_y, yj),
+                    _mm256_sub_ps(xi_z, zj),
+                );
+                // (x² + y²) + z² without fused multiply-adds: exactly the rounding of
+                // the portable path, so a pair at r ≈ h is listed by both or neither.
+                let xy = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+                let r2 = _mm256_add_ps(xy, _mm256_mul_ps(dz, dz));
+                let near = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(r2, vh2));
+                let me = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(idx, self_idx)));
+                let keep = (near & !me) as usize & 0xFF;
+                let order = _mm256_loadu_si256(COMPRESS[keep].as_ptr() as *const __m256i);
+                let len = out.len();
+                _mm256_storeu_si256(
+                    out.as_mut_ptr().add(len) as *mut __m256i,
+                    _mm256_permutevar8x32_epi32(idx, order),
+                );
+                out.set_len(len + keep.count_ones() as usize);
+            }
+            k += LANES;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1142,12 +1673,102 @@ mod tests {
 
     #[test]
     fn the_lanes_sum_what_the_portable_loops_sum_at_every_chunk_boundary() {
-        // Where this CPU has no AVX-512 the detected path is the portable one, and the
-        // test checks the harness against itself; the CI machines have AVX-512.
-        match Path::detect() {
-            #[cfg(target_arch = "x86_64")]
-            Path::Avx512(cpu) => agree_with_portable(cpu),
-            _ => agree_with_portable(Portable),
+        // Every path this CPU has (the CI machines have AVX2 at least; where there are
+        // none but the portable path, the test checks the harness against itself).
+        for path in Path::available() {
+            match path {
+                #[cfg(target_arch = "x86_64")]
+                Path::Avx512(cpu) => agree_with_portable(cpu),
+                #[cfg(target_arch = "x86_64")]
+                Path::Avx2(cpu) => agree_with_portable(cpu),
+                _ => agree_with_portable(Portable),
+            }
+        }
+    }
+
+    /// A damaged list (indices past the arrays, with the sign bit set among them) sums
+    /// as if those entries were not there: the lanes check every index, so they never
+    /// read outside the arrays (the portable loops' indexing panics instead).
+    fn ignore_indices_past_the_arrays(lanes: impl Sums) {
+        let (h, h2) = (0.2f32, 0.04f32);
+        let (pos, vel, lambda, _) = neighbourhood(20, h);
+        let clean: Vec<u32> = (1..=20).collect();
+        let len = pos.len() as u32;
+        let mut damaged = clean.clone();
+        for (k, bad) in [len, len + 1, 1 << 31, u32::MAX, 0x7FFF_FFFF]
+            .into_iter()
+            .enumerate()
+        {
+            damaged.insert(3 * k + 1, bad);
+        }
+        let scale = h * h * h * 21.0;
+        let (p, l) = (
+            lambda_sums(&pos, 0, &clean, h, h2),
+            lanes.lambda(&pos, 0, &damaged, h, h2),
+        );
+        assert!(
+            close(p.w, l.w, scale) && close3(p.grad, l.grad, scale),
+            "{p:?} vs {l:?}"
+        );
+        let c = Correction {
+            h,
+            h2,
+            k: 0.1,
+            inv_q_dq: 1.0 / (h2 - 0.0016).powi(3),
+            t_rest: 0.01,
+        };
+        let (p, l) = (
+            correction_sum::<true>(&pos, &lambda, 0, &clean, &c, 4),
+            lanes.correction::<true>(&pos, &lambda, 0, &damaged, &c, 4),
+        );
+        assert!(close3(p, l, 2.0 * scale), "correction {p} vs {l}");
+        let (p, l) = (
+            curl_sum::<true>(&pos, &vel, 0, &clean, h, h2),
+            lanes.curl::<true>(&pos, &vel, 0, &damaged, h, h2),
+        );
+        assert!(close3(p.omega, l.omega, 2.0 * scale), "curl {p:?} vs {l:?}");
+    }
+
+    #[test]
+    fn the_lanes_never_read_past_the_arrays_for_a_damaged_list() {
+        let mut lane_paths = 0;
+        for path in Path::available() {
+            match path {
+                #[cfg(target_arch = "x86_64")]
+                Path::Avx512(cpu) => ignore_indices_past_the_arrays(cpu),
+                #[cfg(target_arch = "x86_64")]
+                Path::Avx2(cpu) => ignore_indices_past_the_arrays(cpu),
+                _ => continue,
+            }
+            lane_paths += 1;
+        }
+        #[cfg(target_arch = "x86_64")]
+        assert!(
+            lane_paths > 0
+                || !(std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")),
+            "an x86-64 CPU with AVX2 and FMA has a lane path"
+        );
+        let _ = lane_paths;
+    }
+
+    #[test]
+    fn every_path_this_cpu_has_is_listed_fastest_first_and_portable_last() {
+        let paths = Path::available();
+        assert_eq!(paths.last(), Some(&Path::Portable));
+        assert_eq!(paths[0], Path::detect());
+        #[cfg(target_arch = "x86_64")]
+        {
+            let has = |wanted: fn(&Path) -> bool| paths.iter().any(wanted);
+            assert_eq!(
+                has(|p| matches!(p, Path::Avx512(_))),
+                std::arch::is_x86_feature_detected!("avx512f")
+            );
+            assert_eq!(
+                has(|p| matches!(p, Path::Avx2(_))),
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            );
         }
     }
 }

@@ -379,16 +379,9 @@ impl World {
         done
     }
 
-    /// Whether the AVX-512 correction runs (it has `s_corr` with exponent 4 only).
-    fn correction_lanes(&self) -> Option<simd::Avx512> {
-        match self.derived.path {
-            simd::Path::Avx512(cpu)
-                if !self.params.tensile.enabled || self.params.tensile.n == 4 =>
-            {
-                Some(cpu)
-            }
-            _ => None,
-        }
+    /// Whether the lanes' correction can run: it has `s_corr` with exponent 4 only.
+    fn correction_lanes(&self) -> bool {
+        !self.params.tensile.enabled || self.params.tensile.n == 4
     }
 
     /// The kernel and `s_corr` constants of the position correction.
@@ -429,6 +422,8 @@ impl World {
         match self.derived.path {
             #[cfg(target_arch = "x86_64")]
             Path::Avx512(cpu) => self.lambda_pass(cpu),
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2(cpu) => self.lambda_pass(cpu),
             _ => self.lambda_pass(simd::Portable),
         }
     }
@@ -489,9 +484,15 @@ impl World {
     /// with the particle's own multiplier: they have no constraint of their own), stopped
     /// at the walls.
     fn apply_corrections<const TENSILE: bool>(&mut self, step: f32) {
-        match self.correction_lanes() {
+        match self.derived.path {
             #[cfg(target_arch = "x86_64")]
-            Some(cpu) => self.correction_pass::<TENSILE, _>(cpu, step),
+            Path::Avx512(cpu) if self.correction_lanes() => {
+                self.correction_pass::<TENSILE, _>(cpu, step)
+            }
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2(cpu) if self.correction_lanes() => {
+                self.correction_pass::<TENSILE, _>(cpu, step)
+            }
             _ => self.correction_pass::<TENSILE, _>(simd::Portable, step),
         }
     }
@@ -572,6 +573,8 @@ impl World {
         match self.derived.path {
             #[cfg(target_arch = "x86_64")]
             Path::Avx512(cpu) => self.vorticity_pass::<XSPH, _>(cpu, dt),
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2(cpu) => self.vorticity_pass::<XSPH, _>(cpu, dt),
             _ => self.vorticity_pass::<XSPH, _>(simd::Portable, dt),
         }
     }
@@ -643,6 +646,8 @@ impl World {
         match self.derived.path {
             #[cfg(target_arch = "x86_64")]
             Path::Avx512(cpu) => self.viscosity_pass(cpu, dt),
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2(cpu) => self.viscosity_pass(cpu, dt),
             _ => self.viscosity_pass(simd::Portable, dt),
         }
     }
