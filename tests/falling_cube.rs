@@ -45,7 +45,10 @@ fn a_falling_block_settles_at_rest_density_and_stays_in_the_box() {
     let initial_mean = world.diagnostics().mean_density;
     let mut frame = Frame::default();
     let mut history = Vec::new();
-    for _ in 0..120 {
+    // 2.5 s: the splash rises to 2.8 m and has fallen back by then (at 2 s it was still
+    // coming down, its 99th percentile at 0.99 m on the portable loops and 1.006 m on
+    // the AVX2 lanes, which round differently; at 2.5 s 0.57 m on both).
+    for _ in 0..150 {
         world.step();
         check_frame(&world, &basin, &mut frame);
         history.push(*world.diagnostics());
