@@ -105,6 +105,7 @@ fn main() -> Result<(), BoxError> {
         scene_text: std::fs::read_to_string(&o.scene)?,
         scene_path: o.scene.clone(),
         seed: scene.seed,
+        simd_path: fountain::sim::simd::Path::detect().name().into(),
     };
     let kept = Arc::new(Mutex::new(Vec::new()));
     let mut node = Node::new(

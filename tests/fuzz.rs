@@ -46,6 +46,7 @@ fn recording(zstd: bool) -> &'static [u8] {
             scene_text: text,
             scene_path: "config/small.toml".into(),
             seed: scene.seed,
+            simd_path: fountain::sim::simd::Path::detect().name().into(),
         };
         let options = RecorderOptions {
             chunk_size: 30_000,

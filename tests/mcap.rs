@@ -153,6 +153,9 @@ fn simulate_recording_has_every_topic_and_resimulates_bit_for_bit() {
     assert!(out.contains("identical: 12 frames"), "{out}");
     let info = ok(&fountain(&["info", f.to_str().unwrap()]));
     assert!(info.contains("complete"), "{info}");
+    let sums = fountain::sim::simd::Path::detect().name();
+    assert_eq!(rec.metadata["simd_path"], sums);
+    assert!(info.contains(&format!("sums:      {sums} ")), "{info}");
     assert!(info.contains("sensor_msgs/msg/PointCloud2"), "{info}");
     let n = rec.messages.len();
     assert!(
@@ -739,6 +742,7 @@ fn a_write_failure_mid_run_stops_the_recording_with_an_error_while_the_simulatio
         scene_text: std::fs::read_to_string(SCENE).unwrap(),
         scene_path: SCENE.into(),
         seed: 7,
+        simd_path: fountain::sim::simd::Path::detect().name().into(),
     };
     let options = RecorderOptions {
         chunk_size: 30_000,
@@ -806,4 +810,88 @@ fn a_write_failure_mid_run_stops_the_recording_with_an_error_while_the_simulatio
         frames < first as u64 + 1,
         "{frames} frames for failure at {first}"
     );
+}
+
+/// Records `steps` frames of the small scene on the neighbour-sum path `path`, in this
+/// process, to `name` in the scratch directory.
+fn record_on(path: fountain::sim::simd::Path, name: &str, steps: u64) -> PathBuf {
+    let scene = fountain::config::load_scene(SCENE).unwrap().sim;
+    let world = fountain::sim::World::new(scene)
+        .unwrap()
+        .with_simd_path(path);
+    let info = RecordingInfo {
+        scene_text: std::fs::read_to_string(SCENE).unwrap(),
+        scene_path: SCENE.into(),
+        seed: world.params().seed,
+        simd_path: world.simd_path().name().into(),
+    };
+    let f = tmp(name);
+    let rec = Recorder::create(&f, &info, RecorderOptions::default()).unwrap();
+    let mut node = Node::new(
+        world,
+        MockClock::default(),
+        NodeOptions {
+            max_steps: Some(steps),
+            ..Default::default()
+        },
+    );
+    node.add_sink(Box::new(rec));
+    let errors = node.run(&std::sync::atomic::AtomicBool::new(false));
+    assert!(errors.is_empty(), "{errors:?}");
+    f
+}
+
+#[test]
+fn a_recording_resimulates_on_the_neighbour_sums_it_ran_on() {
+    use fountain::sim::simd::Path as SimdPath;
+    // On the portable loops, whatever this CPU's fastest path is: the re-simulation must
+    // choose them again (on a CPU with AVX2 or AVX-512 lanes, the fastest path sums in
+    // another order and the frames would differ).
+    let f = record_on(SimdPath::Portable, "portable.mcap", 8);
+    let rec = Recording::open(&f).unwrap();
+    assert_eq!(rec.metadata["simd_path"], "portable");
+    let report = resimulate(&rec).unwrap();
+    assert_eq!(report.divergence, None, "{report:?}");
+    assert_eq!(report.density_checked, 8);
+    // Every path this CPU has reproduces its own recording.
+    for path in SimdPath::available() {
+        let f = record_on(path, &format!("{}.mcap", path.name()), 4);
+        let rec = Recording::open(&f).unwrap();
+        assert_eq!(rec.metadata["simd_path"], path.name());
+        let report = resimulate(&rec).unwrap();
+        assert_eq!(report.divergence, None, "{path:?}: {report:?}");
+    }
+}
+
+#[test]
+fn a_recording_made_on_neighbour_sums_this_cpu_lacks_is_refused_with_the_reason() {
+    let f = record_on(fountain::sim::simd::Path::Portable, "lacks.mcap", 2);
+    let mut rec = Recording::open(&f).unwrap();
+    rec.metadata.insert("simd_path".into(), "avx1024".into());
+    let e = resimulate(&rec).unwrap_err().to_string();
+    assert!(e.contains("\"avx1024\""), "{e}");
+    assert!(e.contains("this CPU does not have"), "{e}");
+    assert!(e.contains("portable"), "the paths it has: {e}");
+    // And from the command line, with a non-zero exit and nothing stepped: the file
+    // itself names the path (the metadata record is rewritten in place).
+    let bytes = std::fs::read(&f).unwrap();
+    let forged = replace_once(&bytes, b"portable", b"avx1024\0");
+    let g = tmp("lacks-forged.mcap");
+    std::fs::write(&g, forged).unwrap();
+    let out = fountain(&["replay", "--resimulate", g.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("this CPU does not have"), "{err}");
+}
+
+/// `bytes` with the one occurrence of `from` replaced by `to` (of the same length).
+fn replace_once(bytes: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    assert_eq!(from.len(), to.len());
+    let at: Vec<usize> = (0..=bytes.len() - from.len())
+        .filter(|&i| &bytes[i..i + from.len()] == from)
+        .collect();
+    assert_eq!(at.len(), 1, "{} occurrences", at.len());
+    let mut out = bytes.to_vec();
+    out[at[0]..at[0] + to.len()].copy_from_slice(to);
+    out
 }

@@ -409,6 +409,7 @@ fn a_recording_without_point_clouds_or_density_names_what_it_has() {
         scene_text: std::fs::read_to_string("config/small.toml").unwrap(),
         scene_path: "config/small.toml".into(),
         seed: 7,
+        simd_path: fountain::sim::simd::Path::detect().name().into(),
     };
     let mut rec = Recorder::create(&path, &info, RecorderOptions::default()).unwrap();
     rec.finish_file().unwrap();

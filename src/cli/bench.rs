@@ -172,19 +172,17 @@ pub enum PathChoice {
 impl PathChoice {
     /// The path this choice names, or why this CPU cannot run it.
     fn path(self) -> Result<Path> {
-        let available = Path::available();
-        let find = |wanted: fn(&Path) -> bool| available.iter().copied().find(wanted);
-        match self {
-            PathChoice::Native => Some(Path::detect()),
-            PathChoice::Portable => Some(Path::Portable),
-            PathChoice::Avx512 => find(|p| matches!(p, Path::Avx512(_))),
-            PathChoice::Avx2 => find(|p| matches!(p, Path::Avx2(_))),
-        }
-        .with_context(|| {
+        let name = match self {
+            PathChoice::Native => return Ok(Path::detect()),
+            PathChoice::Portable => "portable",
+            PathChoice::Avx512 => "avx512",
+            PathChoice::Avx2 => "avx2",
+        };
+        Path::available_named(name).with_context(|| {
+            let has: Vec<_> = Path::available().into_iter().map(Path::name).collect();
             format!(
-                "--paths {}: this CPU does not have it (it has {:?})",
-                format!("{self:?}").to_lowercase(),
-                available
+                "--paths {name}: this CPU does not have it (it has {})",
+                has.join(", ")
             )
         })
     }

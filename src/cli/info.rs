@@ -77,6 +77,10 @@ pub(super) fn info(args: InfoArgs) -> Result<()> {
     let md = |k: &str| rec.metadata.get(k).map(String::as_str).unwrap_or("?");
     println!("scene:     {}", md("scene_path"));
     println!("seed:      {}", md("seed"));
+    println!(
+        "sums:      {} (the neighbour sums it ran on)",
+        md("simd_path")
+    );
     println!("version:   fountain {}", md("fountain_version"));
     println!("time base: {}", md("time_base"));
     println!("messages:  {}", rec.messages.len());

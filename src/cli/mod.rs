@@ -221,6 +221,7 @@ pub(super) fn recorder(
         scene_text,
         scene_path: world_args.scene.display().to_string(),
         seed: world.params().seed,
+        simd_path: world.simd_path().name().into(),
     };
     Ok(if bag {
         Recorder::create_bag(path, &info, options)?

@@ -712,6 +712,7 @@ fn a_governed_run_recorded_to_mcap_resimulates_exactly() {
         scene_text: text,
         scene_path: "config/small.toml".into(),
         seed: scene.seed,
+        simd_path: crate::sim::simd::Path::detect().name().into(),
     };
     n.add_sink(Box::new(
         Recorder::create(&path, &info, RecorderOptions::default()).unwrap(),

@@ -80,6 +80,21 @@ impl Path {
         paths.push(Path::Portable);
         paths
     }
+
+    /// The path's name, as `fountain bench step --paths` and a recording's metadata
+    /// (`simd_path`) write it: `avx512`, `avx2` or `portable`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Path::Portable => "portable",
+            Path::Avx2(_) => "avx2",
+            Path::Avx512(_) => "avx512",
+        }
+    }
+
+    /// The path called `name` ([`Path::name`]), if this CPU has it.
+    pub fn available_named(name: &str) -> Option<Self> {
+        Self::available().into_iter().find(|p| p.name() == name)
+    }
 }
 
 impl std::fmt::Debug for Path {

@@ -29,6 +29,7 @@ use crate::msgs::{
 };
 use crate::node::{Input, Sink, SinkError, Status, unless_failed};
 use crate::sim::params::EffectRate;
+use crate::sim::simd::Path as SimdPath;
 use crate::sim::{SceneParams, World};
 use crate::transport::bag::{self, BagInfo, BagTopic};
 
@@ -162,6 +163,10 @@ pub struct RecordingInfo {
     pub scene_path: String,
     /// The seed the world ran with.
     pub seed: u64,
+    /// The implementation of the neighbour sums the world ran on
+    /// ([`Path::name`](crate::sim::simd::Path::name)): the paths sum in different orders,
+    /// so a re-simulation reproduces the frames bit for bit only on the same one.
+    pub simd_path: String,
 }
 
 /// A recording could not be written.
@@ -355,6 +360,7 @@ impl Recorder {
             ("scene".to_string(), info.scene_text.clone()),
             ("scene_path".to_string(), info.scene_path.clone()),
             ("seed".to_string(), info.seed.to_string()),
+            ("simd_path".to_string(), info.simd_path.clone()),
             (
                 "fountain_version".to_string(),
                 env!("CARGO_PKG_VERSION").to_string(),
@@ -1455,6 +1461,19 @@ pub enum ResimError {
     /// The recorded scene is invalid.
     #[error("the recorded scene: {0}")]
     Scene(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// The recording ran on an implementation of the neighbour sums this CPU lacks.
+    #[error(
+        "the recording ran on the {recorded:?} neighbour sums, which this CPU does not have \
+         (it has {}): they sum in another order, so its frames cannot be reproduced bit for \
+         bit here; re-simulate it on a machine with {recorded:?}",
+        available.join(", ")
+    )]
+    Path {
+        /// The recorded `simd_path`.
+        recorded: String,
+        /// The paths this CPU has.
+        available: Vec<&'static str>,
+    },
 }
 
 /// Rebuilds the world from the recorded scene and seed, applies the recorded inputs before
@@ -1479,7 +1498,20 @@ pub fn resimulate(rec: &Recording) -> Result<ResimReport, ResimError> {
     let mut scene =
         crate::config::parse_recorded_scene(text).map_err(|e| ResimError::Scene(e.into()))?;
     scene.sim.seed = seed;
-    let world = World::new(scene.sim).map_err(|e| ResimError::Scene(e.into()))?;
+    // A recording from before the key existed ran on the fastest path of its machine.
+    let path = match rec.metadata.get("simd_path") {
+        None => SimdPath::detect(),
+        Some(name) => SimdPath::available_named(name).ok_or_else(|| ResimError::Path {
+            recorded: name.clone(),
+            available: SimdPath::available()
+                .into_iter()
+                .map(SimdPath::name)
+                .collect(),
+        })?,
+    };
+    let world = World::new(scene.sim)
+        .map_err(|e| ResimError::Scene(e.into()))?
+        .with_simd_path(path);
     let mut options = NodeOptions {
         music: scene.music,
         ..NodeOptions::default()
