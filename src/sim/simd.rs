@@ -481,8 +481,9 @@ macro_rules! lane_sums {
                     lambda.len() >= pos.len(),
                     "fewer multipliers than particles"
                 );
-                // SAFETY: as in `lambda`; `λ_j` is gathered only at indices the lanes
-                // checked against `pos.len() ≤ lambda.len()`.
+                // SAFETY: as in `lambda`; `λ_j` is read only at indices the lanes checked
+                // against `pos.len() ≤ lambda.len()` (gathered by the AVX-512 lanes, loaded
+                // through `slice::get` by the AVX2 ones).
                 unsafe { $lanes::correction_sum::<TENSILE>(pos, lambda, i, nbrs, c) }
             }
             #[inline]
