@@ -330,7 +330,8 @@ pub fn realtime(
 }
 
 /// A reader of the web view's WebSocket, as a page that draws nothing: it counts the
-/// frames the server delivers (`fountain bench realtime --web-client`).
+/// frames the server delivers and acknowledges every message, as the page does
+/// (`fountain bench realtime --web-client`).
 pub struct WebClient {
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<std::io::Result<(u64, u64)>>>,
@@ -381,9 +382,19 @@ impl WebClient {
                 tungstenite::protocol::Role::Client,
                 None,
             );
-            let (mut frames, mut bytes) = (0u64, 0u64);
+            let (mut frames, mut bytes, mut received) = (0u64, 0u64, 0u64);
             while !flag.load(std::sync::atomic::Ordering::Relaxed) {
-                match ws.read() {
+                let message = ws.read();
+                if let Ok(tungstenite::Message::Binary(_) | tungstenite::Message::Text(_)) =
+                    &message
+                {
+                    // Acknowledged as the page does (transport::web::WINDOW). A socket
+                    // that closed meanwhile is the next read's to report.
+                    received += 1;
+                    let ack = format!("{{\"op\":\"ack\",\"received\":{received}}}");
+                    let _ = ws.send(tungstenite::Message::text(ack));
+                }
+                match message {
                     Ok(tungstenite::Message::Binary(b)) => {
                         frames += 1;
                         bytes += b.len() as u64;

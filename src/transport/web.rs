@@ -5,7 +5,15 @@
 //! bytes a particle, see [`encode_frame`]) into a "latest value" slot at `web.rate_hz`
 //! (simulated Hz) while a page is attached, and nothing while none is; each client's
 //! thread sends whatever is newest when its socket can take it, so a slow or dead
-//! browser drops frames, never steps. The page's controls come back as JSON text
+//! browser drops frames, never steps. A socket that takes bytes is not yet a page that
+//! takes frames: the kernel's buffers on both ends hold megabytes, seconds of frames
+//! behind a busy page. So the page acknowledges each message it has handled
+//! (`{"op": "ack", "received": N}`, its count of messages since the hello, which is
+//! the first), and to a page that does the server sends no more than [`WINDOW`]
+//! messages ahead of its last acknowledgement (a refusal's notice aside): what it shows
+//! is never more than that behind.
+//! A client that never acknowledges is sent to as fast as its socket takes bytes.
+//! The page's controls come back as JSON text
 //! messages ([`Command`]) that pass the same validation as the ROS 2 inputs
 //! ([`crate::node::inputs`]) and go to the node through a bounded queue; anything
 //! refused (garbage, too large, out of range, too many) is a [`Rejection`], counted in
@@ -54,6 +62,10 @@ const NOTICES_PER_SECOND: u32 = 20;
 const EXTRA_CONNECTIONS: usize = 8;
 /// A client that cannot take a byte for this long is dropped.
 const STALL: Duration = Duration::from_secs(10);
+/// Messages (diagnostics, frames, notices) the server sends a page that acknowledges
+/// ahead of its last acknowledgement. Four frames and their diagnostics: a tenth of a
+/// second at 30 frames/s, and room to keep the page busy while its acks travel.
+pub const WINDOW: u64 = 8;
 /// Bytes of a frame message before the particles.
 pub const FRAME_HEADER: usize = 24;
 /// Bytes per particle in a frame message.
@@ -124,6 +136,12 @@ pub enum Command {
         #[serde(default)]
         duration: f32,
     },
+    /// Flow control, not an input: the page has handled `received` messages since the
+    /// hello (the hello included). The server's client thread takes it ([`WINDOW`]).
+    Ack {
+        /// Messages handled.
+        received: u64,
+    },
 }
 
 /// Validates one message from the page, as the ROS 2 adapter validates its inputs.
@@ -152,6 +170,22 @@ pub fn parse_command(text: &str) -> Result<Input, Rejection> {
             loudness,
             duration,
         } => inputs::validate_note("web/note", pitch, loudness, duration),
+        Command::Ack { .. } => Err(Rejection::new(
+            SOURCE,
+            "an ack is the page's flow control, not an input for the node",
+        )),
+    }
+}
+
+/// The `received` count of a well-formed ack, or `None` for any other message (which
+/// [`parse_command`] then judges: a malformed ack is refused there with its reason).
+fn parse_ack(text: &str) -> Option<u64> {
+    if text.len() > MAX_MESSAGE_BYTES {
+        return None;
+    }
+    match serde_json::from_str::<Command>(text) {
+        Ok(Command::Ack { received }) => Some(received),
+        _ => None,
     }
 }
 
@@ -744,6 +778,8 @@ fn websocket(
             shared,
             tx,
             window: (Instant::now(), 0),
+            sent: 0,
+            acked: None,
         }
         .run();
     }
@@ -756,6 +792,11 @@ struct Client<'a> {
     tx: SyncSender<Result<Input, Rejection>>,
     /// Start of this second and the messages in it.
     window: (Instant, u32),
+    /// Data messages (text and binary) handed to the socket, the hello included.
+    sent: u64,
+    /// The page's last acknowledgement ([`WINDOW`]); `None` until its first, and for a
+    /// client that never sends one.
+    acked: Option<u64>,
 }
 
 enum Flow {
@@ -772,6 +813,27 @@ fn would_block(e: &tungstenite::Error) -> bool {
 }
 
 impl Client<'_> {
+    /// Writes a data message, counting it as sent once the socket's buffer has it.
+    fn write(&mut self, m: Message) -> Result<(), tungstenite::Error> {
+        let r = self.ws.write(m);
+        if r.as_ref().is_ok() || r.as_ref().err().is_some_and(would_block) {
+            self.sent += 1;
+        }
+        r
+    }
+
+    /// Whether a page that acknowledges lacks room for a round (diagnostics and a
+    /// frame) within [`WINDOW`] messages of its last acknowledgement.
+    fn window_full(&self) -> bool {
+        self.acked.is_some_and(|a| self.sent + 2 > a + WINDOW)
+    }
+
+    /// Takes an acknowledgement: never of more than was sent, never backwards.
+    fn ack(&mut self, received: u64) {
+        let received = received.min(self.sent);
+        self.acked = Some(self.acked.map_or(received, |a| a.max(received)));
+    }
+
     fn run(mut self) {
         let hello = self
             .shared
@@ -779,7 +841,7 @@ impl Client<'_> {
             .lock()
             .map(|l| l.hello.clone())
             .unwrap_or_default();
-        match self.ws.write(Message::text(hello)) {
+        match self.write(Message::text(hello)) {
             Err(e) if !would_block(&e) => return,
             _ => {}
         }
@@ -803,21 +865,25 @@ impl Client<'_> {
                     Err(_) => break,
                 }
             }
+            // Nothing new goes out while the socket holds what is queued or the page
+            // has a window's worth to acknowledge: then the wait is short, for the
+            // socket or the page's ack, and news does not cut it short.
+            let hold = pending || self.window_full();
             let news = {
                 let Ok(l) = self.shared.latest.lock() else {
                     break;
                 };
-                let wait = if pending {
+                let wait = if hold {
                     Duration::from_millis(2)
                 } else {
                     Duration::from_millis(20)
                 };
                 let Ok((l, _)) = self.shared.news.wait_timeout_while(l, wait, |l| {
-                    l.seq == seen && !self.shared.stop.load(Ordering::Relaxed)
+                    (hold || l.seq == seen) && !self.shared.stop.load(Ordering::Relaxed)
                 }) else {
                     break;
                 };
-                if pending || l.seq == seen {
+                if hold || l.seq == seen {
                     None
                 } else {
                     let diag = l.diag.as_ref().filter(|(s, _)| *s > seen);
@@ -830,12 +896,12 @@ impl Client<'_> {
             if let Some((diag, frame)) = news {
                 let mut sent = Ok(());
                 if let Some(d) = diag {
-                    sent = self.ws.write(Message::Text(d));
+                    sent = self.write(Message::Text(d));
                 }
                 if let Some(f) = frame
                     && sent.is_ok()
                 {
-                    sent = self.ws.write(Message::Binary(f));
+                    sent = self.write(Message::Binary(f));
                     if sent.is_ok() || sent.as_ref().err().is_some_and(would_block) {
                         self.shared.frames_sent.fetch_add(1, Ordering::Relaxed);
                     }
@@ -864,7 +930,10 @@ impl Client<'_> {
                 flow = Flow::Wrote;
             }
             match m {
-                Ok(Message::Text(t)) => self.take(parse_command(t.as_str())),
+                Ok(Message::Text(t)) => match parse_ack(t.as_str()) {
+                    Some(received) => self.ack(received),
+                    None => self.take(parse_command(t.as_str())),
+                },
                 Ok(Message::Binary(_)) => self.take(Err(Rejection::new(
                     SOURCE,
                     "malformed: a binary message (commands are JSON text)",
@@ -906,7 +975,7 @@ impl Client<'_> {
             && self.window.1 <= NOTICES_PER_SECOND
         {
             let text = serde_json::json!({"kind": "rejected", "reason": e.to_string()});
-            let _ = self.ws.write(Message::text(text.to_string()));
+            let _ = self.write(Message::text(text.to_string()));
         }
         match self.tx.try_send(r) {
             Ok(()) => {}

@@ -268,11 +268,14 @@ test("web: a fake microphone playing a tone moves the pump as `fountain notes au
     assert.ok(Math.abs(median(notes.map((x) => x.loudness)) - cliLoud) < 0.15, "loudness");
     // The notes travel the socket as any control does, so they get `until`'s whole wait
     // (30 s failed once on 2026-12-18, the pump still at the scene's 6 m/s); a failure
-    // says what the page was sending then.
+    // says what the page was sending then, and which notes the node applied last (it
+    // logs every input it applies, with the simulation time).
     const lastNotes = () => page.evaluate(() => JSON.stringify(window.fountain.notesSent.slice(-5)));
     await until(page, (d) => d.pump_mode === "music" && Math.abs(d.pump - expected) < 0.05 * expected,
       `pump near ${expected.toFixed(2)} m/s`).catch(async (e) => {
-      e.message += `; the page's last notes ${await lastNotes()}, listening ${await page.evaluate(() => window.fountain.listening)}`;
+      const applied = n.log.split("\n").filter((l) => / note /.test(l)).slice(-3).join(" | ");
+      e.message += `; the page's last notes ${await lastNotes()}, listening ${await page.evaluate(() => window.fountain.listening)}`
+        + `; the node's last notes: ${applied || "none"}; its log ends: ${n.log.split("\n").slice(-6).join(" | ")}`;
       throw e;
     });
     // And it stays there while the tone sounds: the median of 2 s of frames.
@@ -281,6 +284,14 @@ test("web: a fake microphone playing a tone moves the pump as `fountain notes au
     assert.ok(Math.abs(median(pumps) - expected) < 0.05 * expected, `pump ${JSON.stringify(pumps)}, expected ${expected}`);
     const d = await diag(page);
     assert.ok(d.rejected === 0, `notes refused: ${JSON.stringify(await page.evaluate(() => window.fountain.rejected))}`);
+    // The page shows the node's present, not its past, though its main thread is busy
+    // tracking the pitch: its diagnostics are close to the last note the node applied
+    // (the node logs each with the simulation time). Before the page acknowledged what
+    // it handled, the sockets' buffers held 14 s of messages here.
+    const times = [...n.log.matchAll(/ note .* at t = ([0-9.]+) s/g)].map((m) => Number(m[1]));
+    assert.ok(times.length > 0, "no note in the node's log");
+    const behind = times[times.length - 1] - d.time;
+    assert.ok(behind < 2, `the page's diagnostics (t = ${d.time}) are ${behind.toFixed(2)} s behind the node's last note`);
   } finally {
     await b.close();
     await stopNode(n);

@@ -175,6 +175,10 @@ fn web_garbage_and_oversized_messages_are_rejected_and_counted() {
         "{\"op\":\"note\",\"pitch\":300,\"loudness\":1}",
         "{\"op\":\"note\",\"pitch\":60,\"loudness\":2}",
         "{\"op\":\"pause\",\"extra\":1}",
+        // Malformed acknowledgements are refused as any command is.
+        "{\"op\":\"ack\",\"received\":-1}",
+        "{\"op\":\"ack\",\"received\":\"all\"}",
+        "{\"op\":\"ack\"}",
     ] {
         ws.send(Message::text(bad)).unwrap();
         let r = next_text(&mut ws, "rejected");
@@ -186,11 +190,11 @@ fn web_garbage_and_oversized_messages_are_rejected_and_counted() {
     ws.send(Message::binary(vec![1u8, 2, 3])).unwrap();
     next_text(&mut ws, "rejected");
     let until = Instant::now() + Duration::from_secs(10);
-    while node.status().rejected_inputs < 11 && Instant::now() < until {
+    while node.status().rejected_inputs < 14 && Instant::now() < until {
         node.poll_inputs();
         std::thread::sleep(Duration::from_millis(5));
     }
-    assert_eq!(node.status().rejected_inputs, 11);
+    assert_eq!(node.status().rejected_inputs, 14);
     assert!(
         node.status()
             .rejected_by_reason
@@ -202,11 +206,11 @@ fn web_garbage_and_oversized_messages_are_rejected_and_counted() {
     // Larger than a command can be: refused and the connection closed.
     let _ = ws.send(Message::text("x".repeat(4 * MAX_MESSAGE_BYTES)));
     let until = Instant::now() + Duration::from_secs(10);
-    while node.status().rejected_inputs < 12 && Instant::now() < until {
+    while node.status().rejected_inputs < 15 && Instant::now() < until {
         node.poll_inputs();
         std::thread::sleep(Duration::from_millis(5));
     }
-    assert_eq!(node.status().rejected_inputs, 12);
+    assert_eq!(node.status().rejected_inputs, 15);
     assert!(
         (0..100).any(|_| {
             std::thread::sleep(Duration::from_millis(20));
@@ -359,6 +363,17 @@ fn web_commands_parse_as_the_ros_inputs() {
             .contains("oversized")
     );
     assert!(parse_command("").unwrap_err().reason.contains("malformed"));
+    // An acknowledgement is the page's flow control: the client thread takes it, and it
+    // is never an input for the node.
+    assert_eq!(parse_ack("{\"op\":\"ack\",\"received\":7}"), Some(7));
+    assert_eq!(parse_ack("{\"op\":\"ack\",\"received\":-7}"), None);
+    assert_eq!(parse_ack("{\"op\":\"step\"}"), None);
+    assert!(
+        parse_command("{\"op\":\"ack\",\"received\":7}")
+            .unwrap_err()
+            .reason
+            .contains("flow control")
+    );
 }
 
 #[test]
@@ -434,4 +449,79 @@ fn web_pages_that_never_read_never_block_a_step() {
         }
     }
     drop(stalled);
+}
+
+/// The frames that reach `ws` within `quiet` of each other, by the id in their first
+/// eight bytes.
+fn frames_waiting(ws: &mut WebSocket<TcpStream>, quiet: Duration) -> Vec<u64> {
+    ws.get_mut().set_read_timeout(Some(quiet)).unwrap();
+    let mut ids = Vec::new();
+    while let Ok(m) = ws.read() {
+        if let Message::Binary(b) = m {
+            ids.push(u64::from_le_bytes(b[..8].try_into().unwrap()));
+        }
+    }
+    ids
+}
+
+/// Offers `n` numbered 1 KB frames, a millisecond apart, to `server`.
+fn offer_numbered(server: &WebServer, n: u64) {
+    for k in 0..n {
+        let mut f = vec![0u8; 1024];
+        f[..8].copy_from_slice(&k.to_le_bytes());
+        server.offer_frame(f);
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn web_a_page_that_acknowledges_is_never_more_than_a_window_behind() {
+    // A page whose main thread is busy (a software-drawn canvas, a microphone's pitch
+    // tracking) takes messages more slowly than the sockets do. Here neither page reads
+    // while 500 frames are offered; what reaches each afterwards is what was in flight.
+    let plain_server = WebServer::start(&config(), &Hello::default()).unwrap();
+    let mut plain = client(plain_server.addr());
+    offer_numbered(&plain_server, 500);
+    let backlog = frames_waiting(&mut plain, Duration::from_millis(500));
+    // Without acknowledgements the sockets' buffers hold far more than a window: a page
+    // would show frames this many behind.
+    assert!(
+        backlog.len() > 4 * WINDOW as usize,
+        "only {} frames in flight to a page that does not acknowledge",
+        backlog.len()
+    );
+
+    let server = WebServer::start(&config(), &Hello::default()).unwrap();
+    let mut page = client(server.addr());
+    // The hello was message 1.
+    page.send(Message::text("{\"op\":\"ack\",\"received\":1}"))
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    offer_numbered(&server, 500);
+    let in_flight = frames_waiting(&mut page, Duration::from_millis(500));
+    assert!(
+        !in_flight.is_empty() && in_flight.len() < WINDOW as usize,
+        "{} frames in flight to a page that acknowledges, window {WINDOW}",
+        in_flight.len()
+    );
+    assert_eq!(server.frames_sent() as usize, in_flight.len());
+    // Acknowledged, the next frame is the newest offered, not the next of the backlog.
+    let received = 1 + in_flight.len();
+    page.send(Message::text(format!(
+        "{{\"op\":\"ack\",\"received\":{received}}}"
+    )))
+    .unwrap();
+    let next = frames_waiting(&mut page, Duration::from_millis(500));
+    assert_eq!(next, [499], "after {in_flight:?}");
+    // An acknowledgement of more than was sent is taken as all of it, no more: the
+    // window still holds.
+    page.send(Message::text("{\"op\":\"ack\",\"received\":1000000}"))
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    offer_numbered(&server, 100);
+    let after_lie = frames_waiting(&mut page, Duration::from_millis(500));
+    assert!(
+        !after_lie.is_empty() && after_lie.len() < WINDOW as usize,
+        "{after_lie:?}"
+    );
 }
