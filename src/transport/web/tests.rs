@@ -464,6 +464,12 @@ fn frames_waiting(ws: &mut WebSocket<TcpStream>, quiet: Duration) -> Vec<u64> {
     ids
 }
 
+/// Tells the server that `ws` has handled `received` messages, as the page does.
+fn ack(ws: &mut WebSocket<TcpStream>, received: usize) {
+    let text = format!("{{\"op\":\"ack\",\"received\":{received}}}");
+    ws.send(Message::text(text)).unwrap();
+}
+
 /// Offers `n` numbered 1 KB frames, a millisecond apart, to `server`.
 fn offer_numbered(server: &WebServer, n: u64) {
     for k in 0..n {
@@ -472,6 +478,20 @@ fn offer_numbered(server: &WebServer, n: u64) {
         server.offer_frame(f);
         std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+/// Lets the server take what `page` sent, offers `n` numbered frames while the page
+/// reads nothing, and returns what reached it: some frames, fewer than a window.
+fn offered_then_waiting(server: &WebServer, page: &mut WebSocket<TcpStream>, n: u64) -> Vec<u64> {
+    std::thread::sleep(Duration::from_millis(200));
+    offer_numbered(server, n);
+    let in_flight = frames_waiting(page, Duration::from_millis(500));
+    assert!(
+        !in_flight.is_empty() && in_flight.len() < WINDOW as usize,
+        "{} frames in flight to a page that acknowledges, window {WINDOW}: {in_flight:?}",
+        in_flight.len()
+    );
+    in_flight
 }
 
 #[test]
@@ -494,34 +514,15 @@ fn web_a_page_that_acknowledges_is_never_more_than_a_window_behind() {
     let server = WebServer::start(&config(), &Hello::default()).unwrap();
     let mut page = client(server.addr());
     // The hello was message 1.
-    page.send(Message::text("{\"op\":\"ack\",\"received\":1}"))
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(200));
-    offer_numbered(&server, 500);
-    let in_flight = frames_waiting(&mut page, Duration::from_millis(500));
-    assert!(
-        !in_flight.is_empty() && in_flight.len() < WINDOW as usize,
-        "{} frames in flight to a page that acknowledges, window {WINDOW}",
-        in_flight.len()
-    );
+    ack(&mut page, 1);
+    let in_flight = offered_then_waiting(&server, &mut page, 500);
     assert_eq!(server.frames_sent() as usize, in_flight.len());
     // Acknowledged, the next frame is the newest offered, not the next of the backlog.
-    let received = 1 + in_flight.len();
-    page.send(Message::text(format!(
-        "{{\"op\":\"ack\",\"received\":{received}}}"
-    )))
-    .unwrap();
+    ack(&mut page, 1 + in_flight.len());
     let next = frames_waiting(&mut page, Duration::from_millis(500));
     assert_eq!(next, [499], "after {in_flight:?}");
     // An acknowledgement of more than was sent is taken as all of it, no more: the
     // window still holds.
-    page.send(Message::text("{\"op\":\"ack\",\"received\":1000000}"))
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(200));
-    offer_numbered(&server, 100);
-    let after_lie = frames_waiting(&mut page, Duration::from_millis(500));
-    assert!(
-        !after_lie.is_empty() && after_lie.len() < WINDOW as usize,
-        "{after_lie:?}"
-    );
+    ack(&mut page, 1_000_000);
+    offered_then_waiting(&server, &mut page, 100);
 }
