@@ -266,10 +266,12 @@ test("web: a fake microphone playing a tone moves the pump as `fountain notes au
     const pagePitch = median(notes.map((x) => x.pitch));
     assert.ok(Math.abs(pagePitch - cliPitch) < 0.5, `page pitch ${pagePitch}, notes audio ${cliPitch}`);
     assert.ok(Math.abs(median(notes.map((x) => x.loudness)) - cliLoud) < 0.15, "loudness");
-    // The notes travel the socket as any control does, so they get `until`'s whole wait
-    // (30 s failed once on 2026-12-18, the pump still at the scene's 6 m/s); a failure
-    // says what the page was sending then, and which notes the node applied last (it
-    // logs every input it applies, with the simulation time).
+    // The notes travel the socket as any control does, so they get `until`'s whole wait.
+    // (30 s failed once on 2026-12-18, the pump still at the scene's 6 m/s: the page was
+    // reading diagnostics 14 s old from the sockets' buffers, which its acks now bound;
+    // see the end of this test.) A failure says what the page was sending then, and
+    // which notes the node applied last (it logs every input it applies, with the
+    // simulation time).
     const lastNotes = () => page.evaluate(() => JSON.stringify(window.fountain.notesSent.slice(-5)));
     await until(page, (d) => d.pump_mode === "music" && Math.abs(d.pump - expected) < 0.05 * expected,
       `pump near ${expected.toFixed(2)} m/s`).catch(async (e) => {
