@@ -179,10 +179,9 @@ impl PathChoice {
             PathChoice::Avx2 => "avx2",
         };
         Path::available_named(name).with_context(|| {
-            let has: Vec<_> = Path::available().into_iter().map(Path::name).collect();
             format!(
                 "--paths {name}: this CPU does not have it (it has {})",
-                has.join(", ")
+                Path::available_names().join(", ")
             )
         })
     }

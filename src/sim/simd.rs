@@ -95,6 +95,12 @@ impl Path {
     pub fn available_named(name: &str) -> Option<Self> {
         Self::available().into_iter().find(|p| p.name() == name)
     }
+
+    /// The names of [`Path::available`], fastest first (for telling a user what this CPU
+    /// has).
+    pub fn available_names() -> Vec<&'static str> {
+        Self::available().into_iter().map(Self::name).collect()
+    }
 }
 
 impl std::fmt::Debug for Path {

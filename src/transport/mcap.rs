@@ -1503,10 +1503,7 @@ pub fn resimulate(rec: &Recording) -> Result<ResimReport, ResimError> {
         None => SimdPath::detect(),
         Some(name) => SimdPath::available_named(name).ok_or_else(|| ResimError::Path {
             recorded: name.clone(),
-            available: SimdPath::available()
-                .into_iter()
-                .map(SimdPath::name)
-                .collect(),
+            available: SimdPath::available_names(),
         })?,
     };
     let world = World::new(scene.sim)
