@@ -146,14 +146,22 @@ pub enum Command {
 
 /// Validates one message from the page, as the ROS 2 adapter validates its inputs.
 pub fn parse_command(text: &str) -> Result<Input, Rejection> {
+    read_command(text).and_then(input_of)
+}
+
+/// One message from the page as a command, bounded in size; not yet validated.
+fn read_command(text: &str) -> Result<Command, Rejection> {
     if text.len() > MAX_MESSAGE_BYTES {
         return Err(Rejection::new(
             SOURCE,
             format!("oversized: a message is at most {MAX_MESSAGE_BYTES} bytes"),
         ));
     }
-    let cmd: Command = serde_json::from_str(text)
-        .map_err(|e| Rejection::new(SOURCE, format!("malformed: {e}")))?;
+    serde_json::from_str(text).map_err(|e| Rejection::new(SOURCE, format!("malformed: {e}")))
+}
+
+/// The node's input a command stands for, validated as the ROS 2 inputs are.
+fn input_of(cmd: Command) -> Result<Input, Rejection> {
     match cmd {
         Command::Pause {} => Ok(Input::Pause),
         Command::Resume {} => Ok(Input::Resume),
@@ -174,18 +182,6 @@ pub fn parse_command(text: &str) -> Result<Input, Rejection> {
             SOURCE,
             "an ack is the page's flow control, not an input for the node",
         )),
-    }
-}
-
-/// The `received` count of a well-formed ack, or `None` for any other message (which
-/// [`parse_command`] then judges: a malformed ack is refused there with its reason).
-fn parse_ack(text: &str) -> Option<u64> {
-    if text.len() > MAX_MESSAGE_BYTES {
-        return None;
-    }
-    match serde_json::from_str::<Command>(text) {
-        Ok(Command::Ack { received }) => Some(received),
-        _ => None,
     }
 }
 
@@ -930,9 +926,10 @@ impl Client<'_> {
                 flow = Flow::Wrote;
             }
             match m {
-                Ok(Message::Text(t)) => match parse_ack(t.as_str()) {
-                    Some(received) => self.ack(received),
-                    None => self.take(parse_command(t.as_str())),
+                // An ack is the client's to take; anything else goes to the node.
+                Ok(Message::Text(t)) => match read_command(t.as_str()) {
+                    Ok(Command::Ack { received }) => self.ack(received),
+                    command => self.take(command.and_then(input_of)),
                 },
                 Ok(Message::Binary(_)) => self.take(Err(Rejection::new(
                     SOURCE,

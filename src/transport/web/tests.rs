@@ -365,9 +365,12 @@ fn web_commands_parse_as_the_ros_inputs() {
     assert!(parse_command("").unwrap_err().reason.contains("malformed"));
     // An acknowledgement is the page's flow control: the client thread takes it, and it
     // is never an input for the node.
-    assert_eq!(parse_ack("{\"op\":\"ack\",\"received\":7}"), Some(7));
-    assert_eq!(parse_ack("{\"op\":\"ack\",\"received\":-7}"), None);
-    assert_eq!(parse_ack("{\"op\":\"step\"}"), None);
+    assert_eq!(
+        read_command("{\"op\":\"ack\",\"received\":7}"),
+        Ok(Command::Ack { received: 7 })
+    );
+    assert!(read_command("{\"op\":\"ack\",\"received\":-7}").is_err());
+    assert_eq!(read_command("{\"op\":\"step\"}"), Ok(Command::Step {}));
     assert!(
         parse_command("{\"op\":\"ack\",\"received\":7}")
             .unwrap_err()
