@@ -1,6 +1,6 @@
 //! The resting column's churn (docs/PHYSICS.md, "What is left"): kinetic energy, median
 //! speed and volume over time, for solver settings given as `key=value` arguments
-//! (`iterations`, `substeps`, `relaxation`, `xsph`, `scorr` (0/1), `steps`, `width`,
+//! (`iterations`, `substeps`, `relaxation`, `over_relaxation`, `xsph`, `scorr` (0/1), `steps`, `width`,
 //! `sleep` (0/1), `sleep_speed`, `sleep_after`), or
 //! of another scene (`scene=FILE`, before the others; `width` then does not apply).
 //! `cargo run --release --example churn -- iterations=16`.
@@ -18,6 +18,7 @@ fn main() -> anyhow::Result<()> {
             "iterations" => scene.solver.iterations = f as u32,
             "substeps" => scene.time.substeps = f as u32,
             "relaxation" => scene.solver.relaxation = f,
+            "over_relaxation" => scene.solver.over_relaxation = f,
             "xsph" => scene.viscosity.c = f,
             "scorr" => scene.tensile.enabled = f != 0.0,
             "vort" => scene.vorticity.enabled = f != 0.0,

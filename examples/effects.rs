@@ -2,7 +2,7 @@
 //! other: the resting column's volume, the 6 and 10 m/s jets' apex against ballistic, the
 //! dam break against Martin & Moyce, at `substep` and at `step`, for solver settings given
 //! as `key=value` arguments (`iterations`, `substeps`, `target`: `solver.target_error` in
-//! %, 0 = off), and a 0.3 m pool's volume (as shallow as the default fountain's).
+//! %, 0 = off, `over_relaxation`), and a 0.3 m pool's volume (as shallow as the default fountain's).
 //! docs/SOLVER.md, "Effects once a step" and "Stopping at a target".
 //! `cargo run --release --example effects -- substeps=8`. With `scene=FILE` it
 //! runs that scene instead (`frames`, default 600) and compares what it shows at the two
@@ -24,9 +24,11 @@ fn main() -> anyhow::Result<()> {
     let custom = std::env::args().any(|a| a.starts_with("scene="));
     let mut frames = 600;
     let mut target = None;
+    let mut omega = 1.0;
     args::apply(&mut scene, |_, k, f| {
         match k {
             "target" => target = (f > 0.0).then_some(f),
+            "over_relaxation" => omega = f,
             "iterations" => r.iterations = f as u32,
             "substeps" => r.substeps = f as u32,
             "frames" => frames = f as u64,
@@ -49,6 +51,7 @@ fn main() -> anyhow::Result<()> {
             let mut s = r.apply(&base);
             s.time.effects = rate;
             s.solver.target_error = target;
+            s.solver.over_relaxation = omega;
             s
         };
         let started = std::time::Instant::now();

@@ -162,6 +162,9 @@ pub fn savings_row(scene: &SceneParams, with: &Observables, full: &Observables) 
     if let Some(e) = scene.solver.target_error {
         savings.push(format!("target_error {e} %"));
     }
+    if scene.solver.over_relaxation > 1.0 {
+        savings.push(format!("over_relaxation {}", scene.solver.over_relaxation));
+    }
     if scene.sleep.enabled {
         savings.push("sleeping water".to_string());
     }

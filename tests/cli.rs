@@ -247,16 +247,19 @@ jitter = 0.0
 
 #[test]
 fn a_governed_simulation_re_simulates_bit_for_bit() {
-    // The default fountain at 4 substeps (so that the governor has substeps to take
-    // above the CFL limit's 3 for its 15 m/s jet) cannot hold real time here, so the
-    // governor lowers the substeps and then the iterations; each change is recorded,
-    // and the re-simulation applies it again.
+    // The default fountain at 4 plain substeps (so that the governor has substeps to
+    // take above the CFL limit's 2 for its 15 m/s jet) cannot hold real time here, so
+    // the governor lowers the substeps and then the iterations; each change is
+    // recorded, and the re-simulation applies it again.
     let (mcap, csv) = (tmp("gov.mcap"), tmp("gov.csv"));
     let text = std::fs::read_to_string("config/fountain.toml").unwrap();
-    let four = text.replacen("\nsubsteps = 3 ", "\nsubsteps = 4 ", 1);
-    assert_ne!(
-        four, text,
-        "config/fountain.toml has no `substeps = 3` line"
+    let four = text
+        .replacen("\nsubsteps = 2 ", "\nsubsteps = 4 ", 1)
+        .replacen("\nover_relaxation = ", "\n# over_relaxation = ", 1);
+    assert_eq!(
+        four.lines().filter(|l| !text.contains(*l)).count(),
+        2,
+        "config/fountain.toml has no `substeps = 2` or `over_relaxation` line"
     );
     let scene = tmp("gov_fountain.toml");
     std::fs::write(&scene, four).unwrap();

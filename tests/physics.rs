@@ -265,6 +265,7 @@ fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
     let as_shipped = |scene: SceneParams| {
         let mut s = Resolution::default().apply(&scene);
         s.solver.target_error = target;
+        s.solver.over_relaxation = shipped.solver.over_relaxation;
         s.time.effects = shipped.time.effects;
         s
     };
@@ -290,6 +291,118 @@ fn a_solve_stopped_at_the_default_fountains_target_keeps_the_physics() {
     // 0.3 points further ahead of Martin & Moyce (+5.8 % over all points, 2026-12-17),
     // within the test's bounds since the walls have their friction.
     check_dam_break(as_shipped(dam_break_scene()));
+}
+
+/// The default fountain's `solver.over_relaxation` (docs/SOLVER.md, "Over-relaxed
+/// steps").
+fn shipped_over_relaxation() -> f32 {
+    let shipped = fountain::config::load_scene(std::path::Path::new("config/fountain.toml"))
+        .unwrap()
+        .sim;
+    let omega = shipped.solver.over_relaxation;
+    assert!(omega > 1.0, "the default fountain takes plain steps");
+    omega
+}
+
+/// `scene` at the default fountain's over-relaxation and the given iterations and
+/// substeps.
+fn over_relaxed(scene: &SceneParams, iterations: u32, substeps: u32) -> SceneParams {
+    let omega = shipped_over_relaxation();
+    let mut s = Resolution {
+        iterations,
+        substeps,
+        ..Resolution::default()
+    }
+    .apply(scene);
+    s.solver.over_relaxation = omega;
+    s
+}
+
+#[test]
+fn over_relaxed_jets_top_out_at_their_ballistic_height() {
+    // Where the over-relaxed steps lifted the 6 m/s jet most above the plain ones'
+    // (+2.6 and +4.7 % at 3 and 6 iterations of 8 substeps, against +2.4 and +1.6 %), at
+    // the two that end on the ω step (2 and 16), and at the fountain's own 2 substeps.
+    for (iterations, substeps) in [(2, 2), (4, 2), (16, 2), (3, 8), (6, 8)] {
+        check_apex(
+            over_relaxed(&jet_scene(6.0), iterations, substeps),
+            &format!("over-relaxed, {iterations} iterations, {substeps} substeps"),
+        );
+    }
+    for (iterations, substeps) in [(2, 2), (4, 4), (16, 8)] {
+        check_apex(
+            over_relaxed(&jet_scene(10.0), iterations, substeps),
+            &format!("over-relaxed, {iterations} iterations, {substeps} substeps"),
+        );
+    }
+}
+
+#[test]
+fn over_relaxed_water_keeps_its_volume_and_comes_to_rest() {
+    // (At 3 iterations of 2 substeps the column is 2.1 % short with either step, plain
+    // or over-relaxed: the softest corner, as 1 iteration is at 4.)
+    for (iterations, substeps) in [(2, 2), (4, 2), (3, 4), (4, 4)] {
+        check_column_volume(over_relaxed(&column_scene(), iterations, substeps));
+    }
+    // Water at rest stays at rest: the ω step's overshoot, which the compression-only
+    // constraint does not pull back, must not become a churn.
+    for (iterations, substeps) in [(4, 2), (16, 4)] {
+        let mut world = World::new(over_relaxed(&column_scene(), iterations, substeps)).unwrap();
+        let mut energy = Vec::new();
+        for step in 1..=300 {
+            world.step();
+            if step == 120 || step == 300 {
+                energy.push(world.diagnostics().kinetic_energy);
+            }
+        }
+        let median = median_speed(&world);
+        let what = format!("over-relaxed, {iterations} iterations, {substeps} substeps");
+        assert!(median < 0.05, "{what}: median speed {median} m/s after 5 s");
+        assert!(
+            energy[1] < 0.5 * energy[0],
+            "{what}: kinetic energy {} J at 2 s, {} J at 5 s",
+            energy[0],
+            energy[1]
+        );
+    }
+    for iterations in [4, 16] {
+        energy_never_grows(over_relaxed(&frictionless_dam_break_scene(), iterations, 4));
+    }
+    check_dam_break(over_relaxed(&dam_break_scene(), 4, 4));
+}
+
+#[test]
+fn over_relaxed_steps_meet_a_target_sooner_and_converge_to_the_same_water() {
+    // The default fountain's reason for them: its 0.3 m pool at 2 substeps meets the
+    // 0.05 % target in fewer iterations than with plain steps, which run to the cap.
+    let iterations = |omega: f32| {
+        let mut s = fountain::physics::shallow_pool_scene();
+        s.time.substeps = 2;
+        s.solver.target_error = Some(0.05);
+        s.solver.over_relaxation = omega;
+        let mut world = World::new(s).unwrap();
+        (0..120)
+            .map(|_| world.step().iterations)
+            .skip(60)
+            .sum::<u32>()
+    };
+    let (plain, over) = (iterations(1.0), iterations(shipped_over_relaxation()));
+    assert!(
+        (over as f32) < 0.85 * plain as f32,
+        "60 steps took {over} iterations (the most of a step's substeps) over-relaxed, {plain} plain"
+    );
+    // And a solve run to convergence reaches the same water either way: over-relaxing
+    // changes how fast, not where to.
+    let converged = |omega: f32| {
+        let mut s = over_relaxed(&column_scene(), 64, 4);
+        s.solver.over_relaxation = omega;
+        resting_column(s, 120).unwrap().fill_height
+    };
+    let (plain, over) = (converged(1.0), converged(2.0));
+    assert!(
+        (over / plain - 1.0).abs() < 1e-3,
+        "fill height {over:.4} m over-relaxed, {plain:.4} m plain, at 64 iterations"
+    );
 }
 
 #[test]

@@ -133,6 +133,16 @@ fn out_of_range_values_name_the_key_and_the_range() {
             "0 < target_error",
         ),
         (
+            "[solver]\nover_relaxation = 0.5\n",
+            "solver.over_relaxation",
+            "1..=2",
+        ),
+        (
+            "[solver]\nover_relaxation = nan\n",
+            "solver.over_relaxation",
+            "1..=2",
+        ),
+        (
             "[[fluid.blocks]]\nmin = [1.0, 0.0, 0.0]\nmax = [0.0, 1.0, 1.0]\n",
             "fluid.blocks[0].max",
             "at least",

@@ -192,6 +192,18 @@ fn tiny_and_huge_relaxation_hold() {
 }
 
 #[test]
+fn plain_and_fully_over_relaxed_steps_hold() {
+    // ω = 2, the most the scene accepts, at one iteration (a half step only), two (the
+    // pair) and a hundred.
+    for (omega, it) in [(1.0, 100), (2.0, 1), (2.0, 2), (2.0, 100)] {
+        let mut s = base();
+        s.solver.over_relaxation = omega;
+        s.solver.iterations = it;
+        run_default(s, 20, &format!("over_relaxation {omega}, {it} iterations"));
+    }
+}
+
+#[test]
 fn pump_off_and_at_a_hundred_metres_per_second_hold() {
     let mut s = base();
     s.fountain.speed = 0.0;

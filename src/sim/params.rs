@@ -233,6 +233,14 @@ pub struct SolverParams {
     /// (docs/PHYSICS.md). Before this was a fraction it was in 1/m² (`100`); such a
     /// value is now out of range.
     pub relaxation: f32,
+    /// The over-relaxation ω of a substep's second, fourth, … Jacobi step, `1..=2`
+    /// (default: `1`, a plain Jacobi step after the first one's half step). Above 1 the
+    /// steps alternate a half step and an ω step, a pair that damps both the stiffest
+    /// mode and the smooth ones a shallow pool's weight lies in faster than a half and a
+    /// full step: the default fountain meets its `target_error` at 2 substeps in 2
+    /// corrections where plain steps need 3 or more (docs/SOLVER.md, "Over-relaxed
+    /// steps"). It does not change what a converged solve reaches.
+    pub over_relaxation: f32,
 }
 
 /// Default [`SolverParams::relaxation`]: a 91 % Newton step inside the water.
@@ -254,6 +262,7 @@ impl Default for SolverParams {
             iterations: 4,
             target_error: None,
             relaxation: DEFAULT_RELAXATION,
+            over_relaxation: 1.0,
         }
     }
 }
@@ -558,6 +567,12 @@ impl SceneParams {
             (1e-4..=10.0).contains(&eps),
             "1e-4..=10, a fraction of the rest lattice's Σ|∇C|² (values in 1/m², such as the old default 100, are no longer accepted)",
         )?;
+        check(
+            "solver.over_relaxation",
+            s.over_relaxation,
+            (1.0..=2.0).contains(&s.over_relaxation),
+            "1..=2 (1: plain Jacobi steps)",
+        )?;
 
         let te = &self.tensile;
         check(
@@ -653,12 +668,14 @@ impl SceneParams {
     }
 
     /// The same scene with every saving off: the effects every substep, every
-    /// constraint iteration run (no `target_error`), no water asleep. What `bench realtime` measures the
+    /// constraint iteration run (no `target_error`) as plain Jacobi steps (no
+    /// `over_relaxation`), no water asleep. What `bench realtime` measures the
     /// savings' accuracy against.
     pub fn full_solve(&self) -> Self {
         let mut s = self.clone();
         s.time.effects = EffectRate::Substep;
         s.solver.target_error = None;
+        s.solver.over_relaxation = 1.0;
         s.sleep.enabled = false;
         s
     }

@@ -17,7 +17,7 @@ pub enum Quality {
     /// "Choosing speed or accuracy").
     Fast,
     /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting (the default
-    /// fountain, shallow water, steps 3 substeps: docs/BENCHMARKS.md). The jets within
+    /// fountain, shallow water, steps 2 over-relaxed substeps: docs/BENCHMARKS.md). The jets within
     /// 1.4 % of ballistic, the column 0.70 % short.
     Balanced,
     /// 4 substeps of 1/240 s, 16 iterations: the jets within 0.5 %, the column 0.46 %
@@ -48,13 +48,16 @@ impl Quality {
     }
 
     /// Applies the preset: substeps scaled to the scene's `time.dt` (so a 1/30 s step
-    /// gets twice the substeps of a 1/60 s one, at least one), and the iterations.
+    /// gets twice the substeps of a 1/60 s one, at least one), and the iterations, every
+    /// one of them run as a plain step (no `target_error`, no `over_relaxation`), as
+    /// the presets were measured.
     pub fn apply(self, scene: &mut SceneParams) {
         let (per_frame, iterations) = self.setting();
         let substeps = (per_frame as f32 * scene.time.dt * 60.0).round().max(1.0) as u32;
         scene.time.substeps = substeps.min(1000);
         scene.solver.iterations = iterations;
         scene.solver.target_error = None;
+        scene.solver.over_relaxation = 1.0;
     }
 }
 
@@ -84,6 +87,16 @@ mod tests {
         }
         let e = "fastest".parse::<Quality>().unwrap_err();
         assert!(e.to_string().contains("fast, balanced, accurate"));
+    }
+
+    #[test]
+    fn a_preset_runs_plain_steps_whatever_the_scene_saved() {
+        let mut s = SceneParams::default();
+        s.solver.target_error = Some(0.05);
+        s.solver.over_relaxation = 1.65;
+        Quality::Balanced.apply(&mut s);
+        assert_eq!(s.solver.target_error, None);
+        assert_eq!(s.solver.over_relaxation, 1.0);
     }
 
     #[test]

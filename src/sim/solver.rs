@@ -355,9 +355,16 @@ impl World {
     /// boiled to 15 kJ). A half step damps exactly that mode, so every iteration count,
     /// and a solve stopped early by `target_error`, is stable (docs/PHYSICS.md, "One
     /// kernel").
+    ///
+    /// With `solver.over_relaxation` ω > 1 every second correction takes ω steps and
+    /// every other one half a step: alone, an ω step would amplify the modes above `2/ω`,
+    /// and the pair `(1 − μ/2)(1 − ωμ)` stays within ±1 over the whole spectrum while it
+    /// shrinks the smooth modes, which carry the water's weight, faster than a half and a
+    /// full step (docs/SOLVER.md, "Over-relaxed steps").
     fn solve_density(&mut self) -> u32 {
         let cap = self.params.solver.iterations;
         let target = self.params.solver.target_error;
+        let omega = self.params.solver.over_relaxation;
         let mut done = 0;
         while done < cap {
             let tensile = done == 0 && self.params.tensile.enabled;
@@ -368,8 +375,13 @@ impl World {
             {
                 break;
             }
-            // The first correction of a substep takes half a step (see above).
-            let step = if done == 1 { 0.5 } else { 1.0 };
+            // The first correction of a substep takes half a step, and with
+            // over-relaxation so does every one before an ω step (see above).
+            let step = if done % 2 == 1 && (done == 1 || omega > 1.0) {
+                0.5
+            } else {
+                omega
+            };
             if tensile {
                 self.apply_corrections::<true>(step);
             } else {
