@@ -69,24 +69,32 @@ fn water_at_rest_comes_to_rest_whatever_the_solve_costs() {
             substeps,
             ..Resolution::default()
         };
-        let mut world = World::new(r.apply(&column_scene())).unwrap();
-        let mut energy = Vec::new();
-        for step in 1..=300 {
-            world.step();
-            if step == 120 || step == 300 {
-                energy.push(world.diagnostics().kinetic_energy);
-            }
-        }
-        let median = median_speed(&world);
-        let what = format!("{iterations} iterations, {substeps} substeps");
-        assert!(median < 0.05, "{what}: median speed {median} m/s after 5 s");
-        assert!(
-            energy[1] < 0.5 * energy[0],
-            "{what}: kinetic energy {} J at 2 s, {} J at 5 s",
-            energy[0],
-            energy[1]
+        check_comes_to_rest(
+            r.apply(&column_scene()),
+            &format!("{iterations} iterations, {substeps} substeps"),
         );
     }
+}
+
+/// Runs the resting column of `scene` for 5 s: its median speed must end under 0.05 m/s
+/// and its kinetic energy halve from 2 s to 5 s; `what` names the setting.
+fn check_comes_to_rest(scene: SceneParams, what: &str) {
+    let mut world = World::new(scene).unwrap();
+    let mut energy = Vec::new();
+    for step in 1..=300 {
+        world.step();
+        if step == 120 || step == 300 {
+            energy.push(world.diagnostics().kinetic_energy);
+        }
+    }
+    let median = median_speed(&world);
+    assert!(median < 0.05, "{what}: median speed {median} m/s after 5 s");
+    assert!(
+        energy[1] < 0.5 * energy[0],
+        "{what}: kinetic energy {} J at 2 s, {} J at 5 s",
+        energy[0],
+        energy[1]
+    );
 }
 
 #[test]
@@ -347,22 +355,9 @@ fn over_relaxed_water_keeps_its_volume_and_comes_to_rest() {
     // Water at rest stays at rest: the ω step's overshoot, which the compression-only
     // constraint does not pull back, must not become a churn.
     for (iterations, substeps) in [(4, 2), (16, 4)] {
-        let mut world = World::new(over_relaxed(&column_scene(), iterations, substeps)).unwrap();
-        let mut energy = Vec::new();
-        for step in 1..=300 {
-            world.step();
-            if step == 120 || step == 300 {
-                energy.push(world.diagnostics().kinetic_energy);
-            }
-        }
-        let median = median_speed(&world);
-        let what = format!("over-relaxed, {iterations} iterations, {substeps} substeps");
-        assert!(median < 0.05, "{what}: median speed {median} m/s after 5 s");
-        assert!(
-            energy[1] < 0.5 * energy[0],
-            "{what}: kinetic energy {} J at 2 s, {} J at 5 s",
-            energy[0],
-            energy[1]
+        check_comes_to_rest(
+            over_relaxed(&column_scene(), iterations, substeps),
+            &format!("over-relaxed, {iterations} iterations, {substeps} substeps"),
         );
     }
     for iterations in [4, 16] {
