@@ -238,8 +238,9 @@ pub struct SolverParams {
     /// steps alternate a half step and an ω step, a pair that damps both the stiffest
     /// mode and the smooth ones a shallow pool's weight lies in faster than a half and a
     /// full step: the default fountain meets its `target_error` at 2 substeps in 2
-    /// corrections where plain steps need 3 or more (docs/SOLVER.md, "Over-relaxed
-    /// steps"). It does not change what a converged solve reaches.
+    /// corrections where plain steps run to the cap of 4 (docs/SOLVER.md, "Over-relaxed
+    /// steps"). It does not change what a converged solve reaches, but a solve stopped
+    /// early keeps the ω step's overshoot, so `1` is the default.
     pub over_relaxation: f32,
 }
 

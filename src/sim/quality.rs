@@ -17,8 +17,8 @@ pub enum Quality {
     /// "Choosing speed or accuracy").
     Fast,
     /// 4 substeps of 1/240 s, 4 iterations: the shipped scenes' setting (the default
-    /// fountain, shallow water, steps 2 over-relaxed substeps: docs/BENCHMARKS.md). The jets within
-    /// 1.4 % of ballistic, the column 0.70 % short.
+    /// fountain, shallow water, steps 2 over-relaxed substeps: docs/BENCHMARKS.md). The
+    /// jets within 1.4 % of ballistic, the column 0.70 % short.
     Balanced,
     /// 4 substeps of 1/240 s, 16 iterations: the jets within 0.5 %, the column 0.46 %
     /// short, at about three times `balanced`'s wall time.

@@ -356,8 +356,8 @@ impl World {
     /// and a solve stopped early by `target_error`, is stable (docs/PHYSICS.md, "One
     /// kernel").
     ///
-    /// With `solver.over_relaxation` ω > 1 every second correction takes ω steps and
-    /// every other one half a step: alone, an ω step would amplify the modes above `2/ω`,
+    /// With `solver.over_relaxation` ω > 1 every second correction takes an ω step and
+    /// every other one a half step: alone, an ω step would amplify the modes above `2/ω`,
     /// and the pair `(1 − μ/2)(1 − ωμ)` stays within ±1 over the whole spectrum while it
     /// shrinks the smooth modes, which carry the water's weight, faster than a half and a
     /// full step (docs/SOLVER.md, "Over-relaxed steps").
