@@ -808,11 +808,17 @@ fn would_block(e: &tungstenite::Error) -> bool {
     matches!(e, tungstenite::Error::Io(e) if e.kind() == std::io::ErrorKind::WouldBlock)
 }
 
+/// Whether a write handed its message to the socket: sent, or queued behind what the
+/// socket could not take yet.
+fn taken(r: &Result<(), tungstenite::Error>) -> bool {
+    r.as_ref().map_or_else(would_block, |()| true)
+}
+
 impl Client<'_> {
     /// Writes a data message, counting it as sent once the socket's buffer has it.
     fn write(&mut self, m: Message) -> Result<(), tungstenite::Error> {
         let r = self.ws.write(m);
-        if r.as_ref().is_ok() || r.as_ref().err().is_some_and(would_block) {
+        if taken(&r) {
             self.sent += 1;
         }
         r
@@ -898,7 +904,7 @@ impl Client<'_> {
                     && sent.is_ok()
                 {
                     sent = self.write(Message::Binary(f));
-                    if sent.is_ok() || sent.as_ref().err().is_some_and(would_block) {
+                    if taken(&sent) {
                         self.shared.frames_sent.fetch_add(1, Ordering::Relaxed);
                     }
                 }
