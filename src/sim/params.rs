@@ -257,6 +257,16 @@ pub const XSPH_REFERENCE_DT: f32 = S_CORR_REFERENCE_DT;
 /// 0.1 at `h = 2·spacing`); see [`TensileParams`].
 pub const S_CORR_REFERENCE_H: f32 = 0.2;
 
+impl SolverParams {
+    /// Every iteration run, each a plain step: no `target_error`, no `over_relaxation`
+    /// (the savings a solve has; what [`SceneParams::full_solve`] and the quality
+    /// presets run).
+    pub fn run_every_iteration_plain(&mut self) {
+        self.target_error = None;
+        self.over_relaxation = 1.0;
+    }
+}
+
 impl Default for SolverParams {
     fn default() -> Self {
         Self {
@@ -675,8 +685,7 @@ impl SceneParams {
     pub fn full_solve(&self) -> Self {
         let mut s = self.clone();
         s.time.effects = EffectRate::Substep;
-        s.solver.target_error = None;
-        s.solver.over_relaxation = 1.0;
+        s.solver.run_every_iteration_plain();
         s.sleep.enabled = false;
         s
     }

@@ -56,8 +56,7 @@ impl Quality {
         let substeps = (per_frame as f32 * scene.time.dt * 60.0).round().max(1.0) as u32;
         scene.time.substeps = substeps.min(1000);
         scene.solver.iterations = iterations;
-        scene.solver.target_error = None;
-        scene.solver.over_relaxation = 1.0;
+        scene.solver.run_every_iteration_plain();
     }
 }
 
