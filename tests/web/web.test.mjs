@@ -115,7 +115,10 @@ async function until(page, pred, what, ms = 60000) {
 }
 
 /** Pixel statistics of what the WebGL canvas shows: the share of strongly coloured pixels
- * (particles; the background, the basin and the floor are grey) and of non-background. */
+ * (particles; the background, the basin and the floor are grey), of warm ones among them
+ * (red, yellow or green over blue: half of the rainbow, none of the water, whose shading
+ * keeps blue ≥ green ≥ red at any thickness; only the faucet's thin orange ring is warm in
+ * both looks) and of non-background. */
 async function pixels(page) {
   await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
   return page.evaluate(() => {
@@ -125,18 +128,21 @@ async function pixels(page) {
     const g = o.getContext("2d");
     g.drawImage(c, 0, 0);
     const d = g.getImageData(0, 0, o.width, o.height).data;
-    let coloured = 0, lit = 0;
+    let coloured = 0, warm = 0, lit = 0;
     for (let i = 0; i < d.length; i += 4) {
       const r = d[i], gg = d[i + 1], b = d[i + 2];
-      if (Math.max(r, gg, b) - Math.min(r, gg, b) > 60) coloured++;
+      if (Math.max(r, gg, b) - Math.min(r, gg, b) > 60) {
+        coloured++;
+        if (Math.max(r, gg) > b + 40) warm++;
+      }
       if (Math.abs(r - 13) + Math.abs(gg - 17) + Math.abs(b - 23) > 30) lit++;
     }
     const n = d.length / 4;
-    return { coloured: coloured / n, lit: lit / n, width: o.width, height: o.height };
+    return { coloured: coloured / n, warm: warm / n, lit: lit / n, width: o.width, height: o.height };
   });
 }
 
-test("web: the canvas shows the particles, and the surface look draws water", async () => {
+test("web: the canvas shows the particles, and the surface look draws water", async (t) => {
   const n = await startNode(["run", "--scene", SCENE, "--node-config", NODE_TOML, "--web", "127.0.0.1:0"]);
   const b = await browser();
   try {
@@ -155,9 +161,13 @@ test("web: the canvas shows the particles, and the surface look draws water", as
     await page.getByRole("radio", { name: "Surface" }).check();
     await sleep(500);
     const s = await pixels(page);
-    // Water: blue-grey, lit, not the rainbow.
+    // Water: blue, lit, not the rainbow. (Not "fewer coloured pixels": water of middling
+    // thickness is a saturated blue, and a pool seen at the right moment has as many
+    // saturated pixels as its rainbow particles; that once failed CI.)
+    t.diagnostic(`pixels: ${JSON.stringify({ p, s })}`);
+    assert.ok(p.warm > 0.01, `the particles show no rainbow: ${JSON.stringify(p)}`);
     assert.ok(s.lit > 0.05, `the surface draws nothing: ${JSON.stringify(s)}`);
-    assert.ok(s.coloured < p.coloured, `the surface still shows the rainbow: ${JSON.stringify({ p, s })}`);
+    assert.ok(s.warm < p.warm / 4, `the surface still shows the rainbow: ${JSON.stringify({ p, s })}`);
     if (SHOTS) await page.screenshot({ path: path.join(SHOTS, "web_surface.png") });
     assert.deepEqual(page.errors, []);
     assert.ok(d.rtf > 0);
