@@ -23,12 +23,10 @@ fn main() -> anyhow::Result<()> {
     let mut scene = column_scene();
     let custom = std::env::args().any(|a| a.starts_with("scene="));
     let mut frames = 600;
-    let mut target = None;
-    let mut omega = 1.0;
     args::apply(&mut scene, |_, k, f| {
         match k {
-            "target" => target = (f > 0.0).then_some(f),
-            "over_relaxation" => omega = f,
+            "target" => r.target_error = (f > 0.0).then_some(f),
+            "over_relaxation" => r.over_relaxation = f,
             "iterations" => r.iterations = f as u32,
             "substeps" => r.substeps = f as u32,
             "frames" => frames = f as u64,
@@ -50,8 +48,6 @@ fn main() -> anyhow::Result<()> {
         let at = |base: SceneParams| {
             let mut s = r.apply(&base);
             s.time.effects = rate;
-            s.solver.target_error = target;
-            s.solver.over_relaxation = omega;
             s
         };
         let started = std::time::Instant::now();
@@ -61,9 +57,11 @@ fn main() -> anyhow::Result<()> {
         let (jet6, jet10) = (jet(6.0)?, jet(10.0)?);
         let dam = dam_break(at(dam_break_scene()), 200)?;
         println!(
-            "{rate:?}: {} iterations, {} substeps, target {target:?}: volume {:+.2} % (0.3 m pool {:+.2} %), jets {:+.2} / {:+.2} %, dam break mean {:+.2} % max {:.2} %, {:.1} s",
+            "{rate:?}: {} iterations, {} substeps, target {:?}, ω {}: volume {:+.2} % (0.3 m pool {:+.2} %), jets {:+.2} / {:+.2} %, dam break mean {:+.2} % max {:.2} %, {:.1} s",
             r.iterations,
             r.substeps,
+            r.target_error,
+            r.over_relaxation,
             100.0 * column.volume_change(),
             100.0 * pool.volume_change(),
             100.0 * jet6,

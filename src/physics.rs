@@ -29,17 +29,22 @@ pub struct Resolution {
     /// `None`: every iteration, the study's own setting; the real-time governor's rungs
     /// may set one).
     pub target_error: Option<f32>,
+    /// The over-relaxation of a substep's second, fourth, … step
+    /// (`solver.over_relaxation`; 1, plain steps, the study's own setting; the
+    /// governor's rungs may set more).
+    pub over_relaxation: f32,
 }
 
 impl Default for Resolution {
     /// The shipped scenes' setting: 4 iterations, 4 substeps, spacing 0.1, every
-    /// iteration run.
+    /// iteration run, each a plain step.
     fn default() -> Self {
         Self {
             iterations: 4,
             substeps: 4,
             spacing: 0.1,
             target_error: None,
+            over_relaxation: 1.0,
         }
     }
 }
@@ -50,6 +55,7 @@ impl Resolution {
         let mut s = base.clone();
         s.solver.iterations = self.iterations;
         s.solver.target_error = self.target_error;
+        s.solver.over_relaxation = self.over_relaxation;
         s.time.dt = 1.0 / 60.0;
         s.time.substeps = self.substeps;
         s.fluid.spacing = self.spacing;
@@ -491,22 +497,30 @@ pub fn converge_plan(quick: bool) -> Vec<Resolution> {
 /// its `floor` of iterations: with `substeps` (the span
 /// [`crate::sim::governor::GovernorParams::substeps`] moves the substeps over) the
 /// substeps go first, then with `target` (its `governor.target_error`, % ; 0 for none)
-/// a solve that stops at that mean compression, then the iterations. The ladder is the
+/// a solve that stops at that mean compression, then with `omega` (its
+/// `governor.over_relaxation`; 1 for none) over-relaxed steps, then the iterations. The ladder is the
 /// [`crate::sim::governor::Governor`]'s own, driven with steps that overrun slightly,
 /// so `bench converge` measures what the governor does.
 pub fn governor_ladder(
     substeps: Option<crate::sim::governor::Span>,
     target: f32,
+    omega: f32,
     floor: u32,
 ) -> Vec<Resolution> {
-    use crate::sim::governor::{Choice, Governor, GovernorParams, TargetRung};
+    use crate::sim::governor::{Choice, Governor, GovernorParams, RelaxRung, TargetRung};
     use std::time::Duration;
     let d = Resolution::default();
     let budget = Duration::from_secs(1);
+    let target = TargetRung::new(d.target_error, target);
     let mut g = Governor::new(GovernorParams {
         substeps,
         floor,
-        target: TargetRung::new(d.target_error, target),
+        target,
+        relaxation: RelaxRung::new(
+            d.over_relaxation,
+            omega,
+            target.is_some() || d.target_error.is_some(),
+        ),
         ..GovernorParams::new(budget, d.iterations)
     });
     let mut ladder = Vec::new();
@@ -515,6 +529,7 @@ pub fn governor_ladder(
             iterations: g.iterations(),
             substeps: g.substeps().unwrap_or(d.substeps),
             target_error: g.target_error().unwrap_or(d.target_error),
+            over_relaxation: g.over_relaxation().unwrap_or(d.over_relaxation),
             ..d
         });
         g.observe(budget.mul_f64(0.95));
@@ -562,12 +577,16 @@ pub fn converge_point(r: Resolution) -> Result<ConvergePoint, InvalidParam> {
 /// The header of [`converge_row`]'s Markdown table.
 pub const CONVERGE_HEADER: &str = "| iterations | substeps of 1/60 s | spacing (m) | resting volume % | jet 6 m/s apex % | jet 10 m/s apex % | dam break mean / max % | energy: first frame / most gained by a later one % | nearest neighbour p5 (spacings) | wall s |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |";
 
-/// The iterations as a row shows them: `4`, or `≤ 4, to 0.05 %` for a solve that stops
-/// at a target.
+/// The iterations as a row shows them: `4`, `≤ 4, to 0.05 %` for a solve that stops
+/// at a target, and `, ω 1.65` after either for over-relaxed steps.
 fn iterations_cell(r: &Resolution) -> String {
-    match r.target_error {
+    let its = match r.target_error {
         None => r.iterations.to_string(),
         Some(t) => format!("≤ {}, to {t} %", r.iterations),
+    };
+    match r.over_relaxation {
+        1.0 => its,
+        w => format!("{its}, ω {w}"),
     }
 }
 
@@ -602,6 +621,7 @@ mod tests {
             let plan = converge_plan(quick);
             for r in &plan {
                 assert_eq!(r.target_error, None, "the study runs every iteration");
+                assert_eq!(r.over_relaxation, 1.0, "the study takes plain steps");
                 let changed = [
                     r.iterations != d.iterations,
                     r.substeps != d.substeps,
@@ -626,33 +646,36 @@ mod tests {
             l.iter().map(|r| (r.iterations, r.substeps)).collect()
         };
         assert_eq!(
-            rungs(governor_ladder(Span::new(2, 4), 0.0, 2)),
+            rungs(governor_ladder(Span::new(2, 4), 0.0, 1.65, 2)),
             [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2)]
         );
         assert_eq!(
-            rungs(governor_ladder(Span::new(2, 4), 0.0, 1)),
+            rungs(governor_ladder(Span::new(2, 4), 0.0, 1.0, 1)),
             [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2), (1, 2)]
         );
         assert_eq!(
-            rungs(governor_ladder(None, 0.0, 1)),
+            rungs(governor_ladder(None, 0.0, 1.0, 1)),
             [(4, 4), (3, 4), (2, 4), (1, 4)]
         );
-        // With the target rung the solve stops at it after the substeps, before an
-        // iteration goes, and stays so below.
-        let l = governor_ladder(Span::new(2, 4), 0.05, 2);
+        // With the target rung the solve stops at it after the substeps, then (with the
+        // over-relaxation rung) takes over-relaxed steps, before an iteration goes, and
+        // stays so below. (Without a target, above, ω is no rung.)
+        let l = governor_ladder(Span::new(2, 4), 0.05, 1.65, 2);
         assert_eq!(
             l.iter()
-                .map(|r| (r.iterations, r.substeps, r.target_error))
+                .map(|r| (r.iterations, r.substeps, r.target_error, r.over_relaxation))
                 .collect::<Vec<_>>(),
             [
-                (4, 4, None),
-                (4, 3, None),
-                (4, 2, None),
-                (4, 2, Some(0.05)),
-                (3, 2, Some(0.05)),
-                (2, 2, Some(0.05))
+                (4, 4, None, 1.0),
+                (4, 3, None, 1.0),
+                (4, 2, None, 1.0),
+                (4, 2, Some(0.05), 1.0),
+                (4, 2, Some(0.05), 1.65),
+                (3, 2, Some(0.05), 1.65),
+                (2, 2, Some(0.05), 1.65)
             ]
         );
+        assert_eq!(iterations_cell(&l[4]), "≤ 4, to 0.05 %, ω 1.65");
         assert_eq!(iterations_cell(&l[3]), "≤ 4, to 0.05 %");
         assert_eq!(iterations_cell(&l[0]), "4");
     }

@@ -169,7 +169,7 @@ fn simulate_with_the_governor_and_a_preset_reports_iterations() {
 
 #[test]
 fn bad_bench_flags_get_a_clear_error() {
-    let cases: [(&[&str], &str); 11] = [
+    let cases: [(&[&str], &str); 13] = [
         (
             &["simulate", "--steps", "1", "--quality", "fastest"],
             "fast, balanced, accurate",
@@ -197,6 +197,27 @@ fn bad_bench_flags_get_a_clear_error() {
         ),
         (
             &["simulate", "--steps", "1", "--governor-target-error", "0.1"],
+            "--governor",
+        ),
+        (
+            &[
+                "simulate",
+                "--steps",
+                "1",
+                "--governor",
+                "--governor-over-relaxation",
+                "2.5",
+            ],
+            "1..=2",
+        ),
+        (
+            &[
+                "simulate",
+                "--steps",
+                "1",
+                "--governor-over-relaxation",
+                "1.5",
+            ],
             "--governor",
         ),
         (&["bench", "trade", "--rates", "5"], "--rates"),

@@ -249,8 +249,9 @@ jitter = 0.0
 fn a_governed_simulation_re_simulates_bit_for_bit() {
     // The default fountain at 4 plain substeps (so that the governor has substeps to
     // take above the CFL limit's 2 for its 15 m/s jet) cannot hold real time here, so
-    // the governor lowers the substeps and then the iterations; each change is
-    // recorded, and the re-simulation applies it again.
+    // the governor lowers the substeps, over-relaxes the steps of the scene's solve
+    // (which stops at a target) and then lowers the iterations; each change is recorded,
+    // and the re-simulation applies it again.
     let (mcap, csv) = (tmp("gov.mcap"), tmp("gov.csv"));
     let text = std::fs::read_to_string("config/fountain.toml").unwrap();
     let four = text
@@ -270,7 +271,6 @@ fn a_governed_simulation_re_simulates_bit_for_bit() {
         "--steps",
         "30",
         "--governor",
-        "--quiet",
         "-o",
         mcap.to_str().unwrap(),
         "--diagnostics",
@@ -280,6 +280,11 @@ fn a_governed_simulation_re_simulates_bit_for_bit() {
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("over-relaxed steps on "),
+        "the governor never over-relaxed the steps: {stderr}"
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let column = |k: usize| -> Vec<u32> {

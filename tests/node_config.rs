@@ -56,6 +56,18 @@ fn out_of_range_values_name_their_key() {
         ),
         ("[governor]\ntarget_error = nan\n", "governor.target_error"),
         (
+            "[governor]\nover_relaxation = 0.9\n",
+            "governor.over_relaxation = 0.9 is outside 1..=2",
+        ),
+        (
+            "[governor]\nover_relaxation = 2.5\n",
+            "governor.over_relaxation",
+        ),
+        (
+            "[governor]\nover_relaxation = nan\n",
+            "governor.over_relaxation",
+        ),
+        (
             "[pacing]\nreal_time = false\n[governor]\nenabled = true\n",
             "governor.enabled = true is outside pacing.real_time = true",
         ),

@@ -381,14 +381,14 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
         Vec::new()
     } else {
         use fountain::config::node::{
-            DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP, DEFAULT_TARGET_ERROR,
+            DEFAULT_FLOOR, DEFAULT_LONGEST_SUBSTEP, DEFAULT_OVER_RELAXATION, DEFAULT_TARGET_ERROR,
         };
         let time = fountain::sim::params::TimeParams {
             substeps: Resolution::default().substeps,
             ..Default::default()
         };
         let first = format!(
-            "the substeps to 1/120 s first, then the solve stopped at a mean compression of {DEFAULT_TARGET_ERROR} %, then the iterations (its defaults; its floor of {DEFAULT_FLOOR} iterations keeps it off the last row)"
+            "the substeps to 1/120 s first, then the solve stopped at a mean compression of {DEFAULT_TARGET_ERROR} %, then over-relaxed steps (ω = {DEFAULT_OVER_RELAXATION}), then the iterations (its defaults; its floor of {DEFAULT_FLOOR} iterations keeps it off the last row)"
         );
         vec![
             (
@@ -396,12 +396,13 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
                 governor_ladder(
                     Span::within(DEFAULT_LONGEST_SUBSTEP, &time),
                     DEFAULT_TARGET_ERROR,
+                    DEFAULT_OVER_RELAXATION,
                     1,
                 ),
             ),
             (
                 "the iterations only, to 1 (`longest_substep = 0`, `target_error = 0`, `floor = 1`: the governor before it had a substep rung)".into(),
-                governor_ladder(None, 0.0, 1),
+                governor_ladder(None, 0.0, 1.0, 1),
             ),
         ]
     };

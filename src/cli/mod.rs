@@ -344,6 +344,17 @@ fn target_use(g: &fountain::node::GovernorStatus) -> String {
     }
 }
 
+/// The governor's over-relaxation rung, as `run`'s and `simulate`'s log lines show it:
+/// `over-relaxed steps on 812 steps`, `over-relaxed steps never taken`, or `the scene's
+/// steps` without the rung.
+fn relaxation_use(g: &fountain::node::GovernorStatus) -> String {
+    match (g.over_relaxation, g.relaxed_steps) {
+        (None, _) => "the scene's steps".into(),
+        (Some(_), 0) => "over-relaxed steps never taken".into(),
+        (Some(_), n) => format!("over-relaxed steps on {n} steps"),
+    }
+}
+
 /// The substeps the governor moves over, as `run`'s and `simulate`'s log lines show
 /// them: `2..=4`, or `fixed` where the scene's count stands (the CFL limit may still add
 /// some).

@@ -40,8 +40,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub no_iox2: bool,
     /// Keep real time by letting the governor lower the substeps, stop the solve at a
-    /// target and lower the solver iterations when a step overruns, and raise them with
-    /// slack (governor.enabled = true; see config/node.toml).
+    /// target, over-relax its steps and lower the solver iterations when a step
+    /// overruns, and raise them with slack (governor.enabled = true; see config/node.toml).
     #[arg(long, conflicts_with = "as_fast_as_possible")]
     pub governor: bool,
     /// Override iox2.prefix (service names `<prefix>/particles`, ...).
@@ -196,7 +196,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
         node.world().len(),
         match (config.pacing.real_time, node.status().governor) {
             (true, Some(g)) => format!(
-                ", real time, governor on ({}..={} iterations, substeps {}{})",
+                ", real time, governor on ({}..={} iterations, substeps {}{}{})",
                 g.floor,
                 g.ceiling,
                 super::substep_range(&g),
@@ -204,6 +204,13 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
                     Some(_) => format!(
                         ", a solve target of {} % before an iteration",
                         config.governor.target_error
+                    ),
+                    None => String::new(),
+                },
+                match g.over_relaxation {
+                    Some(_) => format!(
+                        ", then over-relaxed steps (ω = {})",
+                        config.governor.over_relaxation
                     ),
                     None => String::new(),
                 }
@@ -229,7 +236,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
     );
     if let Some(g) = &s.governor {
         log::info!(
-            "governor: {} steps at {:.2} iterations on average ({}..={}) and {:.2} substeps ({}), {}, lowered {} times, raised {} times, {} steps behind at the floor; now {} iterations",
+            "governor: {} steps at {:.2} iterations on average ({}..={}) and {:.2} substeps ({}), {}, {}, lowered {} times, raised {} times, {} steps behind at the floor; now {} iterations",
             g.observed.0,
             g.mean_iterations(),
             g.floor,
@@ -237,6 +244,7 @@ pub(super) fn run(args: RunArgs, ros: RosArgs) -> Result<()> {
             g.mean_substeps(),
             super::substep_range(g),
             super::target_use(g),
+            super::relaxation_use(g),
             g.lowered,
             g.raised,
             g.behind,

@@ -43,7 +43,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub quality: Option<fountain::sim::Quality>,
     /// Pace to real time (one step per `time.dt` of wall time) and let the real-time
-    /// governor lower the substeps, stop the solve at a target and lower the solver
+    /// governor lower the substeps, stop the solve at a target, over-relax its steps and lower the solver
     /// iterations when a step overruns and raise them again with slack; the diagnostics CSV's `substeps` and
     /// `iterations` columns show what each step ran.
     #[arg(long)]
@@ -66,6 +66,13 @@ pub struct SimulateArgs {
           default_value_t = fountain::config::node::DEFAULT_TARGET_ERROR,
           value_parser = target_error)]
     pub governor_target_error: f32,
+    /// The over-relaxation ω the governor may give the solve's steps once the solve
+    /// stops at a target, before it takes an iteration (1 keeps the scene's steps, as does
+    /// a scene whose `solver.over_relaxation` is this high already).
+    #[arg(long, value_name = "OMEGA", requires = "governor",
+          default_value_t = fountain::config::node::DEFAULT_OVER_RELAXATION,
+          value_parser = over_relaxation)]
+    pub governor_over_relaxation: f32,
     /// Record every step to this MCAP file (simulation-time stamps).
     #[arg(long, short = 'o', value_name = "FILE.mcap")]
     pub output: Option<PathBuf>,
@@ -113,6 +120,7 @@ pub(super) fn simulate(args: SimulateArgs) -> Result<()> {
     options.governor.floor = args.governor_floor;
     options.governor.longest_substep = args.governor_longest_substep;
     options.governor.target_error = args.governor_target_error;
+    options.governor.over_relaxation = args.governor_over_relaxation;
     let mut node = Node::new(world, SystemClock::default(), options);
     let summary = Rc::new(RefCell::new(RunSummary::default()));
     node.add_sink(Box::new(summary.clone()));
@@ -215,7 +223,7 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
     if let (Some(g), true) = (&status.governor, args.steps > 0) {
         let (_, least, most) = summary.iterations;
         eprintln!(
-            "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps behind at the floor, iterations {least}..={most} (mean {:.2}), substeps {} (mean {:.2}), {}, lowered {} times, raised {} times",
+            "governor: real-time factor {:.3} (simulated s per wall s), {} of {} steps behind at the floor, iterations {least}..={most} (mean {:.2}), substeps {} (mean {:.2}), {}, {}, lowered {} times, raised {} times",
             d.time / wall,
             g.behind,
             args.steps,
@@ -223,6 +231,7 @@ fn report(args: &SimulateArgs, world: &World, status: &Status, summary: &RunSumm
             super::substep_range(g),
             g.mean_substeps(),
             super::target_use(g),
+            super::relaxation_use(g),
             g.lowered,
             g.raised,
         );
@@ -240,6 +249,13 @@ fn longest_substep(s: &str) -> Result<f32, String> {
 fn target_error(s: &str) -> Result<f32, String> {
     use fountain::config::node::{TARGET_ERRORS, TARGET_ERRORS_TEXT};
     f32_within(s, TARGET_ERRORS, TARGET_ERRORS_TEXT)
+}
+
+/// `--governor-over-relaxation`: the range the node config's `governor.over_relaxation`
+/// takes.
+fn over_relaxation(s: &str) -> Result<f32, String> {
+    use fountain::config::node::{OVER_RELAXATIONS, OVER_RELAXATIONS_TEXT};
+    f32_within(s, OVER_RELAXATIONS, OVER_RELAXATIONS_TEXT)
 }
 
 /// A flag's number, refused outside `range` (named `allowed` in the error; NaN is

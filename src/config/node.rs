@@ -186,9 +186,9 @@ impl Default for Iox2Config {
 /// The real-time governor (`[governor]`): with it on, a paced node that overruns its
 /// step budget (the scene's `time.dt` of wall time per step, publishing included)
 /// lowers the substeps, down to those of `longest_substep`, then stops the solve at
-/// `target_error`, then lowers the solver iterations, down to `floor`, and raises them
-/// again, up to `ceiling`, the scene's solve and substeps, when there is slack (see
-/// [`crate::sim::governor`]).
+/// `target_error`, then over-relaxes its steps to `over_relaxation`, then lowers the
+/// solver iterations, down to `floor`, and raises them again, up to `ceiling`, the
+/// scene's steps, solve and substeps, when there is slack (see [`crate::sim::governor`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GovernorConfig {
@@ -222,6 +222,13 @@ pub struct GovernorConfig {
     /// scene's solve, and so does a scene whose `solver.target_error` is this loose
     /// already. Raised back before the substeps (see [`crate::sim::governor`]).
     pub target_error: f32,
+    /// The over-relaxation ω it may give the solve's steps once the solve stops at a
+    /// target, before it takes an iteration (default: [`DEFAULT_OVER_RELAXATION`],
+    /// 1.65), `1..=2`; `1` keeps the scene's steps, and so does a scene whose
+    /// `solver.over_relaxation` is this high already, or one whose solve runs every
+    /// iteration (`solver.target_error` none and `target_error = 0`): over-relaxed steps
+    /// save only where a target stops the solve. Restored before the target.
+    pub over_relaxation: f32,
 }
 
 /// Default [`GovernorConfig::floor`]: 2 iterations. Below it, at substeps of 1/120 s,
@@ -247,6 +254,18 @@ pub const TARGET_ERRORS: std::ops::RangeInclusive<f32> = 0.0..=100.0;
 /// [`TARGET_ERRORS`] in words.
 pub const TARGET_ERRORS_TEXT: &str = "0..=100 % (0 keeps the scene's solve)";
 
+/// Default [`GovernorConfig::over_relaxation`]: 1.65, the shipped fountain's
+/// `solver.over_relaxation`, where at 2 substeps and a target of 0.05 % the solve meets
+/// its target in 2 corrections instead of the cap of 4 (docs/SOLVER.md, "Over-relaxed
+/// steps").
+pub const DEFAULT_OVER_RELAXATION: f32 = 1.65;
+
+/// The values [`GovernorConfig::over_relaxation`] takes (the config file and
+/// `simulate --governor-over-relaxation` check the same range), and how errors name it.
+pub const OVER_RELAXATIONS: std::ops::RangeInclusive<f32> = 1.0..=2.0;
+/// [`OVER_RELAXATIONS`] in words.
+pub const OVER_RELAXATIONS_TEXT: &str = "1..=2 (1 keeps the scene's steps)";
+
 /// Default [`GovernorConfig::longest_substep`]: 1/120 s, where `fountain bench converge`
 /// measures the jets within 1 % of ballistic at 4 iterations.
 pub const DEFAULT_LONGEST_SUBSTEP: f32 = 1.0 / 120.0;
@@ -262,6 +281,7 @@ impl Default for GovernorConfig {
             patience: 10,
             longest_substep: DEFAULT_LONGEST_SUBSTEP,
             target_error: DEFAULT_TARGET_ERROR,
+            over_relaxation: DEFAULT_OVER_RELAXATION,
         }
     }
 }
@@ -427,6 +447,13 @@ impl NodeConfig {
                 "governor.target_error",
                 g.target_error.to_string(),
                 TARGET_ERRORS_TEXT,
+            );
+        }
+        if !OVER_RELAXATIONS.contains(&g.over_relaxation) {
+            return bad(
+                "governor.over_relaxation",
+                g.over_relaxation.to_string(),
+                OVER_RELAXATIONS_TEXT,
             );
         }
         if g.enabled && !self.pacing.real_time {

@@ -288,6 +288,11 @@ pub fn diagnostics_message(
                 }),
             ),
             kv(
+                "governor_over_relaxation",
+                g.over_relaxation
+                    .map_or("the scene's".into(), |w| w.to_string()),
+            ),
+            kv(
                 "governor_mean_iterations",
                 format!("{:.2}", g.mean_iterations()),
             ),

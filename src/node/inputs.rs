@@ -45,6 +45,9 @@ pub enum Input {
     /// The mean compression, %, at which a substep's solve stops (`None`: every
     /// iteration runs; the governor's rung above the substeps).
     SetTargetError(Option<f32>),
+    /// The over-relaxation ω of a substep's second, fourth, … Jacobi step, `1..=2`
+    /// (`solver.over_relaxation`; the governor's rung after the target).
+    SetOverRelaxation(f32),
     /// Points publish rate, Hz (0 = every step).
     SetPublishRate(f64),
 }

@@ -19,7 +19,7 @@ pub use inputs::{Input, Rejection};
 use crate::config::node::{GovernorConfig, PacingConfig};
 use crate::frame::Frame;
 use crate::music::{self, Conductor};
-use crate::sim::governor::{Choice, Governor, GovernorParams, Span, TargetRung};
+use crate::sim::governor::{Choice, Governor, GovernorParams, RelaxRung, Span, TargetRung};
 use crate::sim::{Pump, World};
 
 /// Wall time for the loop (pacing, step timing and idle waits): the crate's one clock
@@ -136,8 +136,13 @@ pub struct GovernorStatus {
     /// The target it chose for the next step's solve (`Some(None)`: every iteration);
     /// `None` where the scene's solve stands (`governor.target_error`).
     pub target_error: Option<Option<f32>>,
+    /// The over-relaxation it chose for the next step's solve (1: plain steps); `None`
+    /// where the scene's steps stand (`governor.over_relaxation`).
+    pub over_relaxation: Option<f32>,
     /// The observed steps that ran with the solve stopped at the governor's target.
     pub targeted_steps: u64,
+    /// The observed steps that ran with the governor's over-relaxed steps.
+    pub relaxed_steps: u64,
     /// Its last choice.
     pub choice: Choice,
     /// The last observed step's wall time (publishing included) over the budget `dt`.
@@ -412,6 +417,7 @@ enum Setting {
     Substeps(u32),
     Effects(crate::sim::params::EffectRate),
     TargetError(Option<f32>),
+    OverRelaxation(f32),
 }
 
 impl Setting {
@@ -421,6 +427,7 @@ impl Setting {
             Setting::Substeps(n) => Input::SetSubsteps(n),
             Setting::Effects(r) => Input::SetEffects(r),
             Setting::TargetError(t) => Input::SetTargetError(t),
+            Setting::OverRelaxation(w) => Input::SetOverRelaxation(w),
         }
     }
 
@@ -430,6 +437,7 @@ impl Setting {
             Setting::Substeps(n) => world.set_substeps(n),
             Setting::Effects(r) => world.set_effects(r),
             Setting::TargetError(t) => world.set_target_error(t),
+            Setting::OverRelaxation(w) => world.set_over_relaxation(w),
         }
     }
 }
@@ -443,6 +451,7 @@ impl<C: NodeClock> Node<C> {
         let governor = (g.enabled && options.pacing.real_time).then(|| {
             let dt = Duration::from_secs_f64(world.params().time.dt as f64);
             let ceiling = g.ceiling.unwrap_or(world.params().solver.iterations);
+            let target = TargetRung::new(world.params().solver.target_error, g.target_error);
             let governor = Governor::new(GovernorParams {
                 floor: g.floor,
                 overrun: g.overrun,
@@ -450,7 +459,12 @@ impl<C: NodeClock> Node<C> {
                 patience: g.patience,
                 effects_rung: effects_rung(world.params()),
                 substeps: Span::within(g.longest_substep, &world.params().time),
-                target: TargetRung::new(world.params().solver.target_error, g.target_error),
+                target,
+                relaxation: RelaxRung::new(
+                    world.params().solver.over_relaxation,
+                    g.over_relaxation,
+                    target.is_some() || world.params().solver.target_error.is_some(),
+                ),
                 ..GovernorParams::new(dt, ceiling)
             });
             if let Err(e) = world.set_iterations(governor.iterations()) {
@@ -479,7 +493,9 @@ impl<C: NodeClock> Node<C> {
                 effects: g.effects(),
                 substeps: g.substep_span(),
                 target_error: g.target_error(),
+                over_relaxation: g.over_relaxation(),
                 targeted_steps: 0,
+                relaxed_steps: 0,
                 choice: g.last_choice(),
                 load: 0.0,
                 lowered: 0,
@@ -647,6 +663,11 @@ impl<C: NodeClock> Node<C> {
                 },
                 Err(e) => self.count_rejection(Rejection::new("target_error", e)),
             },
+            Input::SetOverRelaxation(w) => match self.world.set_over_relaxation(w) {
+                Ok(()) if w > 1.0 => format!("solve steps over-relaxed, ω = {w}"),
+                Ok(()) => "solve takes plain steps".into(),
+                Err(e) => self.count_rejection(Rejection::new("over_relaxation", e)),
+            },
         }
     }
 
@@ -803,6 +824,11 @@ impl<C: NodeClock> Node<C> {
         {
             st.targeted_steps += 1;
         }
+        if let Some(rung) = g.params().relaxation
+            && self.world.params().solver.over_relaxation == rung.governed
+        {
+            st.relaxed_steps += 1;
+        }
         let before = g.iterations();
         let next = g.observe(cost);
         st.choice = g.last_choice();
@@ -820,12 +846,14 @@ impl<C: NodeClock> Node<C> {
         st.effects = g.effects();
         st.substeps = g.substep_span();
         st.target_error = g.target_error();
-        // The substeps, the target and the effects against the world's, not the
+        st.over_relaxation = g.over_relaxation();
+        // The substeps, the target, the steps and the effects against the world's, not the
         // governor's last: a reset or a new ceiling starts the governor over at the top
         // of its ladder. The substeps go first: XSPH every substep is validated over the
         // substep.
         let time = &self.world.params().time;
         let target = self.world.params().solver.target_error;
+        let omega = self.world.params().solver.over_relaxation;
         let settings = [
             (next != before).then_some(Setting::Iterations(next)),
             (g.substeps())
@@ -834,6 +862,9 @@ impl<C: NodeClock> Node<C> {
             (g.target_error())
                 .filter(|&t| t != target)
                 .map(Setting::TargetError),
+            (g.over_relaxation())
+                .filter(|&w| w != omega)
+                .map(Setting::OverRelaxation),
             (g.effects())
                 .filter(|&r| r != time.effects)
                 .map(Setting::Effects),

@@ -327,6 +327,14 @@ fn governed_over(w: World, options: NodeOptions) -> (Node<MockClock>, Rc<RefCell
 }
 
 /// Steps the node (paced, on the mock clock) until it has taken `steps` more.
+/// The value of `key` in the node's `/diagnostics` message now.
+fn diagnostic(n: &Node<MockClock>, key: &str) -> Option<String> {
+    let d = crate::msgs::build::diagnostics_message(n.frame(), n.status(), 0.0, Default::default());
+    (d.status.iter().flat_map(|s| &s.values))
+        .find(|kv| kv.key == key)
+        .map(|kv| kv.value.clone())
+}
+
 fn run_steps(n: &mut Node<MockClock>, steps: u64) {
     let end = n.status().steps_taken + steps;
     let mut guard = 0;
@@ -501,27 +509,46 @@ fn the_governor_stops_the_solve_at_its_target_after_the_substeps_before_the_iter
     let g = n.status().governor.unwrap();
     assert_eq!((g.target_error, g.targeted_steps), (Some(Some(0.05)), 1));
     // `/diagnostics` names it.
-    let d = crate::msgs::build::diagnostics_message(n.frame(), n.status(), 0.0, Default::default());
-    let value = |key: &str| {
-        (d.status.iter().flat_map(|s| &s.values))
-            .find(|kv| kv.key == key)
-            .map(|kv| kv.value.clone())
-    };
-    assert_eq!(value("governor_target_error").as_deref(), Some("0.05 %"));
-    // Cheap steps: the scene's solve comes back first (the iterations are at their
-    // ceiling), then the substeps.
+    assert_eq!(
+        diagnostic(&n, "governor_target_error").as_deref(),
+        Some("0.05 %")
+    );
+    assert_eq!(
+        diagnostic(&n, "governor_over_relaxation").as_deref(),
+        Some("1")
+    );
+    // An overrun with the target in force over-relaxes the steps, before an iteration.
+    m.borrow_mut().per_solve = dt / 2;
+    run_steps(&mut n, 1);
+    assert_eq!(m.borrow().applied[2..], [Input::SetOverRelaxation(1.65)]);
+    assert_eq!(n.world().params().solver.over_relaxation, 1.65);
+    // The next overrun takes iterations, down to the floor.
+    run_steps(&mut n, 1);
+    assert_eq!(m.borrow().applied[3..], [Input::SetIterations(2)]);
+    let g = n.status().governor.unwrap();
+    assert_eq!((g.iterations, g.relaxed_steps), (2, 1));
+    assert_eq!(
+        diagnostic(&n, "governor_over_relaxation").as_deref(),
+        Some("1.65")
+    );
+    // Cheap steps: the iterations come back first, then the scene's steps, the
+    // scene's solve, then the substeps.
     m.borrow_mut().per_solve = Duration::from_micros(1);
-    run_steps(&mut n, 60);
+    run_steps(&mut n, 80);
     let m = m.borrow();
     assert_eq!(
-        m.applied[2..],
+        m.applied[4..],
         [
+            Input::SetIterations(3),
+            Input::SetIterations(4),
+            Input::SetOverRelaxation(1.0),
             Input::SetTargetError(None),
             Input::SetSubsteps(3),
             Input::SetSubsteps(4),
         ]
     );
-    assert_eq!(n.world().params().solver.target_error, None);
+    let p = &n.world().params().solver;
+    assert_eq!((p.target_error, p.over_relaxation), (None, 1.0));
 }
 
 #[test]

@@ -9,8 +9,13 @@
 //! the physics tests show costs no accuracy the laws can see: docs/SOLVER.md); then fewer
 //! substeps, down to the substep floor; then, for a scene whose solve has no target (or a
 //! tighter one), a solve that stops at a target mean compression (`solver.target_error`,
-//! [`TargetRung`]); then fewer iterations, down to the floor. Raising climbs back the
-//! same way. The target goes before the iterations because it takes only the iterations
+//! [`TargetRung`]); then, for a solve that stops at a target with plain steps,
+//! over-relaxed ones (`solver.over_relaxation`, [`RelaxRung`]); then fewer iterations,
+//! down to the floor. Raising climbs back the same way. Over-relaxed steps go after the
+//! target because they save only where a solve stops at one (they meet it in fewer
+//! corrections: the default fountain's pool at 2 substeps in 2 instead of the cap of 4,
+//! docs/SOLVER.md, "Over-relaxed steps"), and before the iterations because they keep
+//! the converged answer where a lower cap does not. The target goes before the iterations because it takes only the iterations
 //! the water does not need: it saves where the target is met (shallow water: the default
 //! fountain's solve 1.45–1.49× faster) and costs no more accuracy than the target itself
 //! (docs/SOLVER.md, "Stopping at a target"), where a lower cap takes iterations from
@@ -60,6 +65,9 @@ pub struct GovernorParams {
     /// The target it may stop the solve at before it takes an iteration; `None` (the
     /// default) where the scene's solve stands.
     pub target: Option<TargetRung>,
+    /// The over-relaxation it may take, once the solve stops at a target, before it
+    /// takes an iteration; `None` (the default) where the scene's steps stand.
+    pub relaxation: Option<RelaxRung>,
 }
 
 /// The solve's stopping target as a rung: from the scene's `solver.target_error` (none,
@@ -78,6 +86,26 @@ impl TargetRung {
     /// `governed` or a looser target already.
     pub fn new(scene: Option<f32>, governed: f32) -> Option<Self> {
         (governed > 0.0 && scene.is_none_or(|s| s < governed)).then_some(Self { scene, governed })
+    }
+}
+
+/// Over-relaxed steps as a rung: from the scene's `solver.over_relaxation`, where the
+/// governor starts, to `governed`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RelaxRung {
+    /// The scene's own ω (1: plain steps).
+    pub scene: f32,
+    /// The ω the rung sets.
+    pub governed: f32,
+}
+
+impl RelaxRung {
+    /// The rung from the scene's ω to `governed`, or `None` where that saves nothing:
+    /// `governed` is 1 (the rung is off) or no more than the scene's, or no target will
+    /// stop the solve at this rung (`targeted`: the scene has one, or the governor's
+    /// [`TargetRung`] sets one), so that every iteration runs whatever the steps.
+    pub fn new(scene: f32, governed: f32, targeted: bool) -> Option<Self> {
+        (targeted && governed > 1.0 && scene < governed).then_some(Self { scene, governed })
     }
 }
 
@@ -125,6 +153,7 @@ impl GovernorParams {
             effects_rung: false,
             substeps: None,
             target: None,
+            relaxation: None,
         }
     }
 }
@@ -154,6 +183,8 @@ pub struct Governor {
     substeps: u32,
     /// Whether the solve stops at [`TargetRung::governed`] (unused without the rung).
     targeted: bool,
+    /// Whether the steps are [`RelaxRung::governed`] (unused without the rung).
+    relaxed: bool,
     slack_steps: u32,
     last: Choice,
 }
@@ -168,6 +199,7 @@ impl Governor {
             effects: EffectRate::Substep,
             substeps: params.substeps.map_or(0, |s| s.ceiling),
             targeted: false,
+            relaxed: false,
             params,
             slack_steps: 0,
             last: Choice::Hold,
@@ -204,6 +236,12 @@ impl Governor {
         })
     }
 
+    /// The over-relaxation of the next step's solve (`solver.over_relaxation`), where
+    /// [`GovernorParams::relaxation`] lets it choose; `None` where the scene's stands.
+    pub fn over_relaxation(&self) -> Option<f32> {
+        (self.params.relaxation).map(|r| if self.relaxed { r.governed } else { r.scene })
+    }
+
     /// [`Governor::substeps`] with the span it moves them over.
     pub fn substep_span(&self) -> Option<(u32, Span)> {
         self.params.substeps.map(|span| (self.substeps, span))
@@ -225,15 +263,18 @@ impl Governor {
     /// (where [`GovernorParams::substeps`]) by the budget's share of the step time (the
     /// solve is most of a step, so cost is about proportional to either), by at least
     /// one, down to their floor, then stops the solve at the target (where
-    /// [`GovernorParams::target`]), then scales the iterations as the substeps. Slack
-    /// raises the iterations to the ceiling, then the scene's solve, then the substeps,
-    /// then the effects back to every substep, one rung per `patience` steps.
+    /// [`GovernorParams::target`]), then over-relaxes its steps (where
+    /// [`GovernorParams::relaxation`]), then scales the iterations as the substeps. Slack
+    /// raises the iterations to the ceiling, then the scene's steps, then the scene's
+    /// solve, then the substeps, then the effects back to every substep, one rung per
+    /// `patience` steps.
     pub fn observe(&mut self, step_wall: Duration) -> u32 {
         let p = &self.params;
         let budget = p.budget.as_secs_f64().max(1e-9);
         let load = step_wall.as_secs_f64() / budget;
         let effects_rung = p.effects_rung;
         let target_rung = p.target.is_some();
+        let relax_rung = p.relaxation.is_some();
         // At least one fewer, at most in proportion to the overrun, never below `floor`.
         let scaled = |n: u32, floor: u32| {
             let s = (n as f64 * p.overrun as f64 / load).floor() as u32;
@@ -252,6 +293,9 @@ impl Governor {
             } else if target_rung && !self.targeted {
                 self.targeted = true;
                 Choice::Lower
+            } else if relax_rung && !self.relaxed {
+                self.relaxed = true;
+                Choice::Lower
             } else if self.iterations <= p.floor {
                 Choice::Behind
             } else {
@@ -265,6 +309,10 @@ impl Governor {
             } else if self.iterations < p.ceiling {
                 self.slack_steps = 0;
                 self.iterations += 1;
+                Choice::Raise
+            } else if self.relaxed {
+                self.slack_steps = 0;
+                self.relaxed = false;
                 Choice::Raise
             } else if self.targeted {
                 self.slack_steps = 0;
@@ -495,6 +543,79 @@ mod tests {
                 (4, Some(4), all, sub)
             ]
         );
+    }
+
+    #[test]
+    fn over_relaxed_steps_go_after_the_target_before_the_iterations_and_come_back_first() {
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.substeps = Span::new(2, 3);
+        p.target = TargetRung::new(None, 0.05);
+        p.relaxation = RelaxRung::new(1.0, 1.65, true);
+        let mut g = Governor::new(p);
+        let (all, t) = (Some(None), Some(Some(0.05)));
+        let (plain, relaxed) = (Some(1.0), Some(1.65));
+        let state = |g: &Governor| {
+            (
+                g.iterations(),
+                g.substeps(),
+                g.target_error(),
+                g.over_relaxation(),
+            )
+        };
+        assert_eq!(state(&g), (4, Some(3), all, plain));
+        g.observe(ms(40.0));
+        assert_eq!(state(&g), (4, Some(2), all, plain));
+        g.observe(ms(40.0));
+        assert_eq!(state(&g), (4, Some(2), t, plain));
+        // The next overrun, whatever its size, over-relaxes the steps ...
+        g.observe(ms(40.0));
+        assert_eq!(
+            (state(&g), g.last_choice()),
+            ((4, Some(2), t, relaxed), Choice::Lower)
+        );
+        // ... and only then do the iterations go.
+        g.observe(ms(9.5));
+        assert_eq!(state(&g), (3, Some(2), t, relaxed));
+        let raises = climb(&mut g, state);
+        assert_eq!(
+            raises,
+            [
+                (4, Some(2), t, relaxed),
+                (4, Some(2), t, plain),
+                (4, Some(2), all, plain),
+                (4, Some(3), all, plain)
+            ]
+        );
+    }
+
+    #[test]
+    fn an_over_relaxation_rung_without_a_target_or_a_saving_is_none() {
+        // No target at this rung: every iteration runs whatever the steps.
+        assert_eq!(RelaxRung::new(1.0, 1.65, false), None);
+        // Off, or the scene relaxes as much already.
+        assert_eq!(RelaxRung::new(1.0, 1.0, true), None);
+        assert_eq!(RelaxRung::new(1.65, 1.65, true), None);
+        assert_eq!(RelaxRung::new(1.8, 1.65, true), None);
+        let rung = RelaxRung::new(1.2, 1.65, true);
+        assert_eq!(
+            rung,
+            Some(RelaxRung {
+                scene: 1.2,
+                governed: 1.65
+            })
+        );
+        // A scene with a target of its own: the first overrun relaxes, the next takes
+        // iterations.
+        let mut p = GovernorParams::new(ms(10.0), 4);
+        p.relaxation = rung;
+        let mut g = Governor::new(p);
+        assert_eq!((g.over_relaxation(), g.target_error()), (Some(1.2), None));
+        assert_eq!(g.observe(ms(20.0)), 4);
+        assert_eq!(g.over_relaxation(), Some(1.65));
+        assert_eq!(g.observe(ms(20.0)), 1);
+        // Without the rung the scene's steps stand.
+        let g = Governor::new(GovernorParams::new(ms(10.0), 4));
+        assert_eq!(g.over_relaxation(), None);
     }
 
     #[test]

@@ -389,31 +389,35 @@ impl World {
     /// count: `1..=1000`, a substep of at least 1 µs, XSPH's pull over the substep
     /// within the neighbours' mean.
     pub fn set_substeps(&mut self, substeps: u32) -> Result<(), InvalidParam> {
-        let mut p = self.params.clone();
-        p.time.substeps = substeps;
-        p.validate()?;
-        self.params.time.substeps = substeps;
-        Ok(())
+        self.amend(|p| p.time.substeps = substeps)
     }
 
     /// Sets the mean compression, %, at which a substep's solve stops
     /// (`solver.target_error`; `None`: every iteration runs); refused (and nothing
     /// changed) outside `0 < target ≤ 100`.
     pub fn set_target_error(&mut self, target: Option<f32>) -> Result<(), InvalidParam> {
-        let mut p = self.params.clone();
-        p.solver.target_error = target;
-        p.validate()?;
-        self.params.solver.target_error = target;
-        Ok(())
+        self.amend(|p| p.solver.target_error = target)
+    }
+
+    /// Sets the over-relaxation of a substep's second, fourth, … Jacobi step
+    /// (`solver.over_relaxation`); refused (and nothing changed) outside `1..=2`.
+    pub fn set_over_relaxation(&mut self, omega: f32) -> Result<(), InvalidParam> {
+        self.amend(|p| p.solver.over_relaxation = omega)
     }
 
     /// Sets how often vorticity confinement and XSPH act; refused (and nothing changed)
     /// where XSPH's pull over the time it would cover passes the neighbours' mean.
     pub fn set_effects(&mut self, rate: params::EffectRate) -> Result<(), InvalidParam> {
+        self.amend(|p| p.time.effects = rate)
+    }
+
+    /// Applies `change` to the parameters if the result validates; otherwise refuses it
+    /// and changes nothing.
+    fn amend(&mut self, change: impl FnOnce(&mut SceneParams)) -> Result<(), InvalidParam> {
         let mut p = self.params.clone();
-        p.time.effects = rate;
+        change(&mut p);
         p.validate()?;
-        self.params.time.effects = rate;
+        self.params = p;
         Ok(())
     }
 

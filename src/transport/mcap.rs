@@ -674,6 +674,7 @@ pub fn input_to_text(input: &Input) -> String {
         Input::SetEffects(EffectRate::Step) => "effects step".into(),
         Input::SetTargetError(Some(t)) => format!("target_error {t}"),
         Input::SetTargetError(None) => "target_error none".into(),
+        Input::SetOverRelaxation(w) => format!("over_relaxation {w}"),
     }
 }
 
@@ -809,6 +810,10 @@ pub fn input_from_text(line: &str) -> Result<Input, InputTextError> {
                 "none" => None,
                 _ => Some(f(1)?),
             })
+        }
+        Some("over_relaxation") => {
+            n(2)?;
+            Input::SetOverRelaxation(f(1)?)
         }
         _ => return Err(InputTextError::Unknown { line: line.into() }),
     })
@@ -1679,6 +1684,8 @@ mod tests {
             Input::SetTargetError(Some(0.05)),
             Input::SetTargetError(Some(1.0 / 3.0)),
             Input::SetTargetError(None),
+            Input::SetOverRelaxation(1.65),
+            Input::SetOverRelaxation(1.0),
         ];
         for i in all {
             assert_eq!(input_from_text(&input_to_text(&i)), Ok(i));
@@ -1693,5 +1700,8 @@ mod tests {
         assert!(input_from_text("target_error").is_err());
         assert!(input_from_text("target_error often").is_err());
         assert!(input_from_text("target_error 0.05 0.1").is_err());
+        assert!(input_from_text("over_relaxation").is_err());
+        assert!(input_from_text("over_relaxation much").is_err());
+        assert!(input_from_text("over_relaxation 1.5 2").is_err());
     }
 }
