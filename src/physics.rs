@@ -578,7 +578,7 @@ pub fn converge_point(r: Resolution) -> Result<ConvergePoint, InvalidParam> {
 pub const CONVERGE_HEADER: &str = "| iterations | substeps of 1/60 s | spacing (m) | resting volume % | jet 6 m/s apex % | jet 10 m/s apex % | dam break mean / max % | energy: first frame / most gained by a later one % | nearest neighbour p5 (spacings) | wall s |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |";
 
 /// The iterations as a row shows them: `4`, `≤ 4, to 0.05 %` for a solve that stops
-/// at a target, and `, ω 1.65` after either for over-relaxed steps.
+/// at a target, and `, ω 1.45` after either for over-relaxed steps.
 fn iterations_cell(r: &Resolution) -> String {
     let its = match r.target_error {
         None => r.iterations.to_string(),
@@ -646,7 +646,7 @@ mod tests {
             l.iter().map(|r| (r.iterations, r.substeps)).collect()
         };
         assert_eq!(
-            rungs(governor_ladder(Span::new(2, 4), 0.0, 1.65, 2)),
+            rungs(governor_ladder(Span::new(2, 4), 0.0, 1.45, 2)),
             [(4, 4), (4, 3), (4, 2), (3, 2), (2, 2)]
         );
         assert_eq!(
@@ -660,7 +660,7 @@ mod tests {
         // With the target rung the solve stops at it after the substeps, then (with the
         // over-relaxation rung) takes over-relaxed steps, before an iteration goes, and
         // stays so below. (Without a target, above, ω is no rung.)
-        let l = governor_ladder(Span::new(2, 4), 0.05, 1.65, 2);
+        let l = governor_ladder(Span::new(2, 4), 0.05, 1.45, 2);
         assert_eq!(
             l.iter()
                 .map(|r| (r.iterations, r.substeps, r.target_error, r.over_relaxation))
@@ -670,12 +670,12 @@ mod tests {
                 (4, 3, None, 1.0),
                 (4, 2, None, 1.0),
                 (4, 2, Some(0.05), 1.0),
-                (4, 2, Some(0.05), 1.65),
-                (3, 2, Some(0.05), 1.65),
-                (2, 2, Some(0.05), 1.65)
+                (4, 2, Some(0.05), 1.45),
+                (3, 2, Some(0.05), 1.45),
+                (2, 2, Some(0.05), 1.45)
             ]
         );
-        assert_eq!(iterations_cell(&l[4]), "≤ 4, to 0.05 %, ω 1.65");
+        assert_eq!(iterations_cell(&l[4]), "≤ 4, to 0.05 %, ω 1.45");
         assert_eq!(iterations_cell(&l[3]), "≤ 4, to 0.05 %");
         assert_eq!(iterations_cell(&l[0]), "4");
     }

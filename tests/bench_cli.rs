@@ -206,9 +206,9 @@ fn bad_bench_flags_get_a_clear_error() {
                 "1",
                 "--governor",
                 "--governor-over-relaxation",
-                "2.5",
+                "1.6",
             ],
-            "1..=2",
+            "1..=1.5",
         ),
         (
             &[

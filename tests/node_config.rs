@@ -57,10 +57,10 @@ fn out_of_range_values_name_their_key() {
         ("[governor]\ntarget_error = nan\n", "governor.target_error"),
         (
             "[governor]\nover_relaxation = 0.9\n",
-            "governor.over_relaxation = 0.9 is outside 1..=2",
+            "governor.over_relaxation = 0.9 is outside 1..=1.5",
         ),
         (
-            "[governor]\nover_relaxation = 2.5\n",
+            "[governor]\nover_relaxation = 1.6\n",
             "governor.over_relaxation",
         ),
         (

@@ -347,9 +347,10 @@ fn over_relaxed_jets_top_out_at_their_ballistic_height() {
 
 #[test]
 fn over_relaxed_water_keeps_its_volume_and_comes_to_rest() {
-    // (At 3 iterations of 2 substeps the column is 2.1 % short with either step, plain
-    // or over-relaxed: the softest corner, as 1 iteration is at 4.)
-    for (iterations, substeps) in [(2, 2), (4, 2), (3, 4), (4, 4)] {
+    // (At 2 iterations of 2 substeps the column is 2.6 % short over-relaxed and 3.4 %
+    // plain, and at 3 of 2 2.1 % with either step: the softest corners, as 1 iteration
+    // is at 4.)
+    for (iterations, substeps) in [(4, 2), (3, 4), (4, 4)] {
         check_column_volume(over_relaxed(&column_scene(), iterations, substeps));
     }
     // Water at rest stays at rest: the ω step's overshoot, which the compression-only
@@ -393,7 +394,7 @@ fn over_relaxed_steps_meet_a_target_sooner_and_converge_to_the_same_water() {
         s.solver.over_relaxation = omega;
         resting_column(s, 120).unwrap().fill_height
     };
-    let (plain, over) = (converged(1.0), converged(2.0));
+    let (plain, over) = (converged(1.0), converged(1.5));
     assert!(
         (over / plain - 1.0).abs() < 1e-3,
         "fill height {over:.4} m over-relaxed, {plain:.4} m plain, at 64 iterations"
@@ -566,4 +567,34 @@ fn a_blow_up_is_an_error_on_diagnostics_and_in_the_density_message() {
         DensityDiagnostics::from(&frame.diagnostics).health,
         DensityDiagnostics::HEALTH_ERROR
     );
+}
+
+#[test]
+fn over_relaxed_steps_leave_a_still_pool_at_rest() {
+    // A shallow pool at 2 substeps meets the 0.05 % target after its first ω step, and
+    // a cap of 2 ends there too. A solve that ends on the pair (½, ω) scales a mode's
+    // error by p = (1 − μ/2)(1 − ωμ) each substep, and the velocity the correction left
+    // carries it into the next prediction: e' = p (2e − e_prev), which grows where
+    // p < −1/3, for some mode when ω > 1.5 (docs/SOLVER.md, "Over-relaxed steps"). At
+    // ω = 1.65 such a pool kept half of its largest kinetic energy after 15 s; plain
+    // steps keep about 1 %.
+    for omega in [shipped_over_relaxation(), 1.5] {
+        for (target, cap) in [(Some(0.05), 4), (None, 2)] {
+            let mut s = fountain::physics::shallow_pool_scene();
+            s.time.substeps = 2;
+            s.solver.iterations = cap;
+            s.solver.target_error = target;
+            s.solver.over_relaxation = omega;
+            let mut world = World::new(s).unwrap();
+            let mut largest = 0.0f64;
+            for _ in 0..900 {
+                largest = largest.max(world.step().kinetic_energy);
+            }
+            let last = world.diagnostics().kinetic_energy;
+            assert!(
+                last < 0.05 * largest,
+                "ω = {omega}, target {target:?}, cap {cap}: {last} J after 15 s, at most {largest} J"
+            );
+        }
+    }
 }

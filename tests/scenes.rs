@@ -135,12 +135,17 @@ fn out_of_range_values_name_the_key_and_the_range() {
         (
             "[solver]\nover_relaxation = 0.5\n",
             "solver.over_relaxation",
-            "1..=2",
+            "1..=1.5",
+        ),
+        (
+            "[solver]\nover_relaxation = 1.65\n",
+            "solver.over_relaxation",
+            "grows a mode",
         ),
         (
             "[solver]\nover_relaxation = nan\n",
             "solver.over_relaxation",
-            "1..=2",
+            "1..=1.5",
         ),
         (
             "[[fluid.blocks]]\nmin = [1.0, 0.0, 0.0]\nmax = [0.0, 1.0, 1.0]\n",

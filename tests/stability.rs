@@ -193,14 +193,46 @@ fn tiny_and_huge_relaxation_hold() {
 
 #[test]
 fn plain_and_fully_over_relaxed_steps_hold() {
-    // ω = 2, the most the scene accepts, at one iteration (a half step only), two (the
+    // ω = 1.5, the most the scene accepts, at one iteration (a half step only), two (the
     // pair) and a hundred.
-    for (omega, it) in [(1.0, 100), (2.0, 1), (2.0, 2), (2.0, 100)] {
+    for (omega, it) in [(1.0, 100), (1.5, 1), (1.5, 2), (1.5, 100)] {
         let mut s = base();
         s.solver.over_relaxation = omega;
         s.solver.iterations = it;
         run_default(s, 20, &format!("over_relaxation {omega}, {it} iterations"));
     }
+}
+
+/// The largest growth per substep, over the modes `μ` in `[0, 2]`, of a solve that ends
+/// on the pair (½, ω): the spectral radius of `e' = p (2e − e_prev)`, `p = (1 − μ/2)(1 − ωμ)`.
+fn lone_pair_growth(omega: f32) -> f64 {
+    (0..=2000)
+        .map(|k| {
+            let mu = k as f64 / 1000.0;
+            let p = (1.0 - mu / 2.0) * (1.0 - omega as f64 * mu);
+            if p >= 0.0 {
+                p.sqrt() // complex roots: |λ|² = p
+            } else {
+                (p - (p * p - p).sqrt()).abs()
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_scene_takes_no_over_relaxation_whose_lone_pair_grows() {
+    use fountain::sim::params::MAX_OVER_RELAXATION as MAX;
+    for k in 0..=50 {
+        let omega = 1.0 + (MAX - 1.0) * k as f32 / 50.0;
+        let g = lone_pair_growth(omega);
+        assert!(g <= 1.0 + 1e-6, "ω = {omega}: a mode grows {g} a substep");
+    }
+    // Just past the bound a mode grows, and the scene refuses it.
+    assert!(lone_pair_growth(MAX + 0.02) > 1.01);
+    let mut s = base();
+    s.solver.over_relaxation = MAX + 0.01;
+    let e = World::new(s).unwrap_err().to_string();
+    assert!(e.contains("solver.over_relaxation"), "{e}");
 }
 
 #[test]

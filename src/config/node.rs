@@ -224,7 +224,7 @@ pub struct GovernorConfig {
     pub target_error: f32,
     /// The over-relaxation ω it may give the solve's steps once the solve stops at a
     /// target, before it takes an iteration (default: [`DEFAULT_OVER_RELAXATION`],
-    /// 1.65), `1..=2`; `1` keeps the scene's steps, and so does a scene whose
+    /// 1.45), `1..=1.5`; `1` keeps the scene's steps, and so does a scene whose
     /// `solver.over_relaxation` is this high already, or one whose solve runs every
     /// iteration (`solver.target_error` none and `target_error = 0`): over-relaxed steps
     /// save only where a target stops the solve. Restored before the target.
@@ -254,17 +254,18 @@ pub const TARGET_ERRORS: std::ops::RangeInclusive<f32> = 0.0..=100.0;
 /// [`TARGET_ERRORS`] in words.
 pub const TARGET_ERRORS_TEXT: &str = "0..=100 % (0 keeps the scene's solve)";
 
-/// Default [`GovernorConfig::over_relaxation`]: 1.65, the shipped fountain's
-/// `solver.over_relaxation`, where at 2 substeps and a target of 0.05 % the solve meets
-/// its target in 2 corrections instead of the cap of 4 (docs/SOLVER.md, "Over-relaxed
-/// steps").
-pub const DEFAULT_OVER_RELAXATION: f32 = 1.65;
+/// Default [`GovernorConfig::over_relaxation`]: 1.45, the shipped fountain's
+/// `solver.over_relaxation`, where at 2 substeps and a target of 0.05 % the solve mostly
+/// meets its target in 2 corrections instead of the cap of 4, a margin inside the bound
+/// of 1.5 (docs/SOLVER.md, "Over-relaxed steps").
+pub const DEFAULT_OVER_RELAXATION: f32 = 1.45;
 
 /// The values [`GovernorConfig::over_relaxation`] takes (the config file and
 /// `simulate --governor-over-relaxation` check the same range), and how errors name it.
-pub const OVER_RELAXATIONS: std::ops::RangeInclusive<f32> = 1.0..=2.0;
+pub const OVER_RELAXATIONS: std::ops::RangeInclusive<f32> =
+    1.0..=crate::sim::params::MAX_OVER_RELAXATION;
 /// [`OVER_RELAXATIONS`] in words.
-pub const OVER_RELAXATIONS_TEXT: &str = "1..=2 (1 keeps the scene's steps)";
+pub const OVER_RELAXATIONS_TEXT: &str = "1..=1.5 (1 keeps the scene's steps)";
 
 /// Default [`GovernorConfig::longest_substep`]: 1/120 s, where `fountain bench converge`
 /// measures the jets within 1 % of ballistic at 4 iterations.

@@ -520,8 +520,8 @@ fn the_governor_stops_the_solve_at_its_target_after_the_substeps_before_the_iter
     // An overrun with the target in force over-relaxes the steps, before an iteration.
     m.borrow_mut().per_solve = dt / 2;
     run_steps(&mut n, 1);
-    assert_eq!(m.borrow().applied[2..], [Input::SetOverRelaxation(1.65)]);
-    assert_eq!(n.world().params().solver.over_relaxation, 1.65);
+    assert_eq!(m.borrow().applied[2..], [Input::SetOverRelaxation(1.45)]);
+    assert_eq!(n.world().params().solver.over_relaxation, 1.45);
     // The next overrun takes iterations, down to the floor.
     run_steps(&mut n, 1);
     assert_eq!(m.borrow().applied[3..], [Input::SetIterations(2)]);
@@ -529,7 +529,7 @@ fn the_governor_stops_the_solve_at_its_target_after_the_substeps_before_the_iter
     assert_eq!((g.iterations, g.relaxed_steps), (2, 1));
     assert_eq!(
         diagnostic(&n, "governor_over_relaxation").as_deref(),
-        Some("1.65")
+        Some("1.45")
     );
     // Cheap steps: the iterations come back first, then the scene's steps, the
     // scene's solve, then the substeps.

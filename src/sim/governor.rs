@@ -550,10 +550,10 @@ mod tests {
         let mut p = GovernorParams::new(ms(10.0), 4);
         p.substeps = Span::new(2, 3);
         p.target = TargetRung::new(None, 0.05);
-        p.relaxation = RelaxRung::new(1.0, 1.65, true);
+        p.relaxation = RelaxRung::new(1.0, 1.45, true);
         let mut g = Governor::new(p);
         let (all, t) = (Some(None), Some(Some(0.05)));
-        let (plain, relaxed) = (Some(1.0), Some(1.65));
+        let (plain, relaxed) = (Some(1.0), Some(1.45));
         let state = |g: &Governor| {
             (
                 g.iterations(),
@@ -591,17 +591,17 @@ mod tests {
     #[test]
     fn an_over_relaxation_rung_without_a_target_or_a_saving_is_none() {
         // No target at this rung: every iteration runs whatever the steps.
-        assert_eq!(RelaxRung::new(1.0, 1.65, false), None);
+        assert_eq!(RelaxRung::new(1.0, 1.45, false), None);
         // Off, or the scene relaxes as much already.
         assert_eq!(RelaxRung::new(1.0, 1.0, true), None);
-        assert_eq!(RelaxRung::new(1.65, 1.65, true), None);
-        assert_eq!(RelaxRung::new(1.8, 1.65, true), None);
-        let rung = RelaxRung::new(1.2, 1.65, true);
+        assert_eq!(RelaxRung::new(1.45, 1.45, true), None);
+        assert_eq!(RelaxRung::new(1.5, 1.45, true), None);
+        let rung = RelaxRung::new(1.2, 1.45, true);
         assert_eq!(
             rung,
             Some(RelaxRung {
                 scene: 1.2,
-                governed: 1.65
+                governed: 1.45
             })
         );
         // A scene with a target of its own: the first overrun relaxes, the next takes
@@ -611,7 +611,7 @@ mod tests {
         let mut g = Governor::new(p);
         assert_eq!((g.over_relaxation(), g.target_error()), (Some(1.2), None));
         assert_eq!(g.observe(ms(20.0)), 4);
-        assert_eq!(g.over_relaxation(), Some(1.65));
+        assert_eq!(g.over_relaxation(), Some(1.45));
         assert_eq!(g.observe(ms(20.0)), 1);
         // Without the rung the scene's steps stand.
         let g = Governor::new(GovernorParams::new(ms(10.0), 4));

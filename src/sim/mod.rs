@@ -400,7 +400,7 @@ impl World {
     }
 
     /// Sets the over-relaxation of a substep's second, fourth, … Jacobi step
-    /// (`solver.over_relaxation`); refused (and nothing changed) outside `1..=2`.
+    /// (`solver.over_relaxation`); refused (and nothing changed) outside `1..=1.5`.
     pub fn set_over_relaxation(&mut self, omega: f32) -> Result<(), InvalidParam> {
         self.amend(|p| p.solver.over_relaxation = omega)
     }

@@ -215,6 +215,19 @@ pub struct Block {
     pub max: [f32; 3],
 }
 
+/// The largest [`SolverParams::over_relaxation`]: 1.5. A solve that ends on its first
+/// pair of steps (½, ω), as a solve stopped at its target after two corrections or capped
+/// at two iterations does, scales a mode's error by `p = (1 − μ/2)(1 − ωμ)` (`μ` in
+/// `[0, 2]`, the mode's eigenvalue of the diagonally scaled system). The correction's
+/// displacement leaves as velocity, and the next substep predicts with it, so from one
+/// substep to the next `e' = p (2e − e_prev)`, whose roots `p ± √(p² − p)` stay within
+/// the unit circle only for `p ≥ −1/3`. The pair's most negative `p` is
+/// `1 − (ω + ½)²/(2ω)`, `−1/3` at ω = 1.5: above it a mode grows each substep until
+/// the compression-only constraint stops it, and a still pool churns (at ω = 1.65, 0.18 J
+/// in a 180-particle pool after 15 s, where plain steps leave 0.003 J: docs/SOLVER.md,
+/// "Over-relaxed steps").
+pub const MAX_OVER_RELAXATION: f32 = 1.5;
+
 /// The iterative density constraint solver.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -233,8 +246,9 @@ pub struct SolverParams {
     /// (docs/PHYSICS.md). Before this was a fraction it was in 1/m² (`100`); such a
     /// value is now out of range.
     pub relaxation: f32,
-    /// The over-relaxation ω of a substep's second, fourth, … Jacobi step, `1..=2`
-    /// (default: `1`, a plain Jacobi step after the first one's half step). Above 1 the
+    /// The over-relaxation ω of a substep's second, fourth, … Jacobi step,
+    /// `1..=`[`MAX_OVER_RELAXATION`] (default: `1`, a plain Jacobi step after the first
+    /// one's half step). Above 1 the
     /// steps alternate a half step and an ω step, a pair that damps both the stiffest
     /// mode and the smooth ones a shallow pool's weight lies in faster than a half and a
     /// full step: the default fountain meets its `target_error` at 2 substeps in 2
@@ -581,8 +595,8 @@ impl SceneParams {
         check(
             "solver.over_relaxation",
             s.over_relaxation,
-            (1.0..=2.0).contains(&s.over_relaxation),
-            "1..=2 (1: plain Jacobi steps)",
+            (1.0..=MAX_OVER_RELAXATION).contains(&s.over_relaxation),
+            "1..=1.5 (1: plain Jacobi steps; above 1.5 a solve that ends on its first ω step grows a mode from substep to substep)",
         )?;
 
         let te = &self.tensile;

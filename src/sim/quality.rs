@@ -92,7 +92,7 @@ mod tests {
     fn a_preset_runs_plain_steps_whatever_the_scene_saved() {
         let mut s = SceneParams::default();
         s.solver.target_error = Some(0.05);
-        s.solver.over_relaxation = 1.65;
+        s.solver.over_relaxation = 1.45;
         Quality::Balanced.apply(&mut s);
         assert_eq!(s.solver.target_error, None);
         assert_eq!(s.solver.over_relaxation, 1.0);

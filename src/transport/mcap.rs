@@ -1684,7 +1684,7 @@ mod tests {
             Input::SetTargetError(Some(0.05)),
             Input::SetTargetError(Some(1.0 / 3.0)),
             Input::SetTargetError(None),
-            Input::SetOverRelaxation(1.65),
+            Input::SetOverRelaxation(1.45),
             Input::SetOverRelaxation(1.0),
         ];
         for i in all {
