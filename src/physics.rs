@@ -498,9 +498,9 @@ pub fn converge_plan(quick: bool) -> Vec<Resolution> {
 /// [`crate::sim::governor::GovernorParams::substeps`] moves the substeps over) the
 /// substeps go first, then with `target` (its `governor.target_error`, % ; 0 for none)
 /// a solve that stops at that mean compression, then with `omega` (its
-/// `governor.over_relaxation`; 1 for none) over-relaxed steps, then the iterations. The ladder is the
-/// [`crate::sim::governor::Governor`]'s own, driven with steps that overrun slightly,
-/// so `bench converge` measures what the governor does.
+/// `governor.over_relaxation`; 1 for none) over-relaxed steps, then the iterations. The
+/// ladder is the [`crate::sim::governor::Governor`]'s own, driven with steps that overrun
+/// slightly, so `bench converge` measures what the governor does.
 pub fn governor_ladder(
     substeps: Option<crate::sim::governor::Span>,
     target: f32,

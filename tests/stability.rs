@@ -204,7 +204,8 @@ fn plain_and_fully_over_relaxed_steps_hold() {
 }
 
 /// The largest growth per substep, over the modes `μ` in `[0, 2]`, of a solve that ends
-/// on the pair (½, ω): the spectral radius of `e' = p (2e − e_prev)`, `p = (1 − μ/2)(1 − ωμ)`.
+/// on the pair (½, ω): the spectral radius of `e' = p (2e − e_prev)`, with
+/// `p = (1 − μ/2)(1 − ωμ)`.
 fn lone_pair_growth(omega: f32) -> f64 {
     (0..=2000)
         .map(|k| {

@@ -43,8 +43,8 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub quality: Option<fountain::sim::Quality>,
     /// Pace to real time (one step per `time.dt` of wall time) and let the real-time
-    /// governor lower the substeps, stop the solve at a target, over-relax its steps and lower the solver
-    /// iterations when a step overruns and raise them again with slack; the diagnostics CSV's `substeps` and
+    /// governor lower the substeps, stop the solve at a target, over-relax its steps and
+    /// lower the solver iterations when a step overruns and raise them again with slack; the diagnostics CSV's `substeps` and
     /// `iterations` columns show what each step ran.
     #[arg(long)]
     pub governor: bool,

@@ -13,11 +13,12 @@
 //! over-relaxed ones (`solver.over_relaxation`, [`RelaxRung`]); then fewer iterations,
 //! down to the floor. Raising climbs back the same way. Over-relaxed steps go after the
 //! target because they save only where a solve stops at one (they meet it in fewer
-//! corrections: the default fountain's pool at 2 substeps in 2 instead of the cap of 4,
-//! docs/SOLVER.md, "Over-relaxed steps"), and before the iterations because they keep
-//! the converged answer where a lower cap does not. The target goes before the iterations because it takes only the iterations
-//! the water does not need: it saves where the target is met (shallow water: the default
-//! fountain's solve 1.45–1.49× faster) and costs no more accuracy than the target itself
+//! corrections: the default fountain's pool at 2 substeps mostly in 2 instead of the cap
+//! of 4, docs/SOLVER.md, "Over-relaxed steps"), and before the iterations because they
+//! keep the converged answer where a lower cap does not. The target goes before the
+//! iterations because it takes only the iterations the water does not need: it saves
+//! where the target is met (shallow water: the default fountain's solve 1.45–1.49×
+//! faster) and costs no more accuracy than the target itself
 //! (docs/SOLVER.md, "Stopping at a target"), where a lower cap takes iterations from
 //! every substep, met or not. Substeps go before iterations because they are the better
 //! buy:
