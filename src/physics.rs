@@ -507,20 +507,21 @@ pub fn governor_ladder(
     omega: f32,
     floor: u32,
 ) -> Vec<Resolution> {
-    use crate::sim::governor::{Choice, Governor, GovernorParams, RelaxRung, TargetRung};
+    use crate::sim::governor::{Choice, Governor, GovernorParams, solve_rungs};
     use std::time::Duration;
     let d = Resolution::default();
     let budget = Duration::from_secs(1);
-    let target = TargetRung::new(d.target_error, target);
+    let scene = crate::sim::params::SolverParams {
+        target_error: d.target_error,
+        over_relaxation: d.over_relaxation,
+        ..Default::default()
+    };
+    let (target, relaxation) = solve_rungs(&scene, target, omega);
     let mut g = Governor::new(GovernorParams {
         substeps,
         floor,
         target,
-        relaxation: RelaxRung::new(
-            d.over_relaxation,
-            omega,
-            target.is_some() || d.target_error.is_some(),
-        ),
+        relaxation,
         ..GovernorParams::new(budget, d.iterations)
     });
     let mut ladder = Vec::new();

@@ -19,7 +19,7 @@ pub use inputs::{Input, Rejection};
 use crate::config::node::{GovernorConfig, PacingConfig};
 use crate::frame::Frame;
 use crate::music::{self, Conductor};
-use crate::sim::governor::{Choice, Governor, GovernorParams, RelaxRung, Span, TargetRung};
+use crate::sim::governor::{Choice, Governor, GovernorParams, Span, solve_rungs};
 use crate::sim::{Pump, World};
 
 /// Wall time for the loop (pacing, step timing and idle waits): the crate's one clock
@@ -451,7 +451,8 @@ impl<C: NodeClock> Node<C> {
         let governor = (g.enabled && options.pacing.real_time).then(|| {
             let dt = Duration::from_secs_f64(world.params().time.dt as f64);
             let ceiling = g.ceiling.unwrap_or(world.params().solver.iterations);
-            let target = TargetRung::new(world.params().solver.target_error, g.target_error);
+            let (target, relaxation) =
+                solve_rungs(&world.params().solver, g.target_error, g.over_relaxation);
             let governor = Governor::new(GovernorParams {
                 floor: g.floor,
                 overrun: g.overrun,
@@ -460,11 +461,7 @@ impl<C: NodeClock> Node<C> {
                 effects_rung: effects_rung(world.params()),
                 substeps: Span::within(g.longest_substep, &world.params().time),
                 target,
-                relaxation: RelaxRung::new(
-                    world.params().solver.over_relaxation,
-                    g.over_relaxation,
-                    target.is_some() || world.params().solver.target_error.is_some(),
-                ),
+                relaxation,
                 ..GovernorParams::new(dt, ceiling)
             });
             if let Err(e) = world.set_iterations(governor.iterations()) {

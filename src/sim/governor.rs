@@ -39,7 +39,7 @@
 
 use std::time::Duration;
 
-use super::params::{EffectRate, TimeParams};
+use super::params::{EffectRate, SolverParams, TimeParams};
 
 /// How the governor decides.
 #[derive(Clone, Debug, PartialEq)]
@@ -108,6 +108,21 @@ impl RelaxRung {
     pub fn new(scene: f32, governed: f32, targeted: bool) -> Option<Self> {
         (targeted && governed > 1.0 && scene < governed).then_some(Self { scene, governed })
     }
+}
+
+/// The solve's two rungs for a scene solving as `scene`: the target the governor may
+/// stop it at (`governor.target_error`, %) and the over-relaxation it may then give its
+/// steps (`governor.over_relaxation`), the second only where a target stops the solve
+/// at that rung (the scene's own, or the first rung's).
+pub fn solve_rungs(
+    scene: &SolverParams,
+    target_error: f32,
+    over_relaxation: f32,
+) -> (Option<TargetRung>, Option<RelaxRung>) {
+    let target = TargetRung::new(scene.target_error, target_error);
+    let targeted = target.is_some() || scene.target_error.is_some();
+    let relaxation = RelaxRung::new(scene.over_relaxation, over_relaxation, targeted);
+    (target, relaxation)
 }
 
 /// A range of counts a rung moves over: `floor..=ceiling`.
@@ -617,6 +632,20 @@ mod tests {
         // Without the rung the scene's steps stand.
         let g = Governor::new(GovernorParams::new(ms(10.0), 4));
         assert_eq!(g.over_relaxation(), None);
+        // A scene's rungs: ω only where a target stops the solve, the scene's or the
+        // governor's.
+        let plain = SolverParams::default();
+        assert_eq!(solve_rungs(&plain, 0.0, 1.45), (None, None));
+        let (t, r) = solve_rungs(&plain, 0.05, 1.45);
+        assert!(t.is_some() && r.is_some());
+        let targeted = SolverParams {
+            target_error: Some(0.05),
+            ..Default::default()
+        };
+        assert_eq!(
+            solve_rungs(&targeted, 0.0, 1.45),
+            (None, RelaxRung::new(1.0, 1.45, true))
+        );
     }
 
     #[test]

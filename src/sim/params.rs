@@ -248,10 +248,9 @@ pub struct SolverParams {
     pub relaxation: f32,
     /// The over-relaxation ω of a substep's second, fourth, … Jacobi step,
     /// `1..=`[`MAX_OVER_RELAXATION`] (default: `1`, a plain Jacobi step after the first
-    /// one's half step). Above 1 the
-    /// steps alternate a half step and an ω step, a pair that damps both the stiffest
-    /// mode and the smooth ones a shallow pool's weight lies in faster than a half and a
-    /// full step: the default fountain meets its `target_error` at 2 substeps in 2
+    /// one's half step). Above 1 the steps alternate a half step and an ω step, a pair
+    /// that damps both the stiffest mode and the smooth ones a shallow pool's weight lies
+    /// in faster than a half and a full step: the default fountain meets its `target_error` at 2 substeps in 2
     /// corrections where plain steps run to the cap of 4 (docs/SOLVER.md, "Over-relaxed
     /// steps"). It does not change what a converged solve reaches, but a solve stopped
     /// early keeps the ω step's overshoot, so `1` is the default.
