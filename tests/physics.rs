@@ -571,15 +571,16 @@ fn a_blow_up_is_an_error_on_diagnostics_and_in_the_density_message() {
 
 #[test]
 fn over_relaxed_steps_leave_a_still_pool_at_rest() {
-    // A shallow pool at 2 substeps meets the 0.05 % target after its first ω step, and
-    // a cap of 2 ends there too. A solve that ends on the pair (½, ω) scales a mode's
-    // error by p = (1 − μ/2)(1 − ωμ) each substep, and the velocity the correction left
-    // carries it into the next prediction: e' = p (2e − e_prev), which grows where
-    // p < −1/3, for some mode when ω > 1.5 (docs/SOLVER.md, "Over-relaxed steps"). At
-    // ω = 1.65 such a pool kept half of its largest kinetic energy after 15 s; plain
-    // steps keep about 1 %.
+    // A shallow pool at 2 substeps meets the 0.05 % target after its first ω step. A
+    // solve that ends on the pair (½, ω) scales a mode's error by p = (1 − μ/2)(1 − ωμ)
+    // each substep, and the velocity the correction left carries it into the next
+    // prediction: e' = p (2e − e_prev), which grows where p < −1/3, for some mode when
+    // ω > 1.5 (docs/SOLVER.md, "Over-relaxed steps"). At ω = 1.65 such a pool kept half
+    // of its largest kinetic energy after 15 s; plain steps keep about 1 %. And the
+    // lowest cap that over-relaxes, 3, ending (½, ω, ½). (A cap of 2 takes plain steps:
+    // the next test.)
     for omega in [shipped_over_relaxation(), 1.5] {
-        for (target, cap) in [(Some(0.05), 4), (None, 2)] {
+        for (target, cap) in [(Some(0.05), 4), (None, 3)] {
             let mut s = fountain::physics::shallow_pool_scene();
             s.time.substeps = 2;
             s.solver.iterations = cap;
@@ -596,5 +597,38 @@ fn over_relaxed_steps_leave_a_still_pool_at_rest() {
                 "ω = {omega}, target {target:?}, cap {cap}: {last} J after 15 s, at most {largest} J"
             );
         }
+    }
+}
+
+#[test]
+fn a_solve_capped_after_its_first_over_relaxed_pair_leaves_deep_water_at_rest() {
+    // A cap of 2 stops the solve after the pair (½, ω) while deep water is still
+    // compressed, and there the pair's overshoot grew: a 4 m column at 2 substeps blew up
+    // to 28 kJ by 8 s at ω = 1.45, where plain steps bring it to rest. So a cap below
+    // `OVER_RELAXED_CAP` takes plain steps (docs/SOLVER.md, "Over-relaxed steps").
+    for omega in [shipped_over_relaxation(), 1.5] {
+        let mut s = fountain::physics::column_scene();
+        s.fluid.blocks[0].max[2] = 4.0;
+        s.basin.max[2] = 5.0;
+        s.time.substeps = 2;
+        s.solver.iterations = 2;
+        s.solver.over_relaxation = omega;
+        let history = energy_history(s, 480).unwrap();
+        // Energy is not created: the water moves on what it lost in height, no more ...
+        for (k, e) in history.iter().enumerate() {
+            let released = history[0].potential - e.potential;
+            assert!(
+                e.kinetic <= released.max(0.0) + 1e-6,
+                "ω = {omega}, frame {k}: kinetic {:.1} J, potential released {released:.1} J",
+                e.kinetic
+            );
+        }
+        // ... and once it has settled, it stays at rest.
+        let largest = history.iter().map(|e| e.kinetic).fold(0.0, f64::max);
+        let last = history.last().unwrap().kinetic;
+        assert!(
+            last < 0.05 * largest,
+            "ω = {omega}: {last} J after 8 s, at most {largest} J"
+        );
     }
 }

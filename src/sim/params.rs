@@ -228,6 +228,17 @@ pub struct Block {
 /// "Over-relaxed steps").
 pub const MAX_OVER_RELAXATION: f32 = 1.5;
 
+/// The fewest iterations (the cap, [`SolverParams::iterations`]) at which a solve takes
+/// over-relaxed steps: 3. A cap of 2 takes plain steps, `(½, 1)`, whatever
+/// [`SolverParams::over_relaxation`] says. The bound above holds where the water is near
+/// rest density, as it is where the target stops a solve. A solve that the *cap* stops
+/// after its first pair leaves deep water compressed, and there the pair's overshoot grew:
+/// a 4 m resting column at 2 substeps blew up to 28 kJ by 8 s at ω = 1.45, a 2 m one
+/// churned at 30–100 J from 8 s on, and even ω = 1.2 kept the 4 m one stirred at 9 J,
+/// where plain steps bring both to rest. From a cap of 3 on, the over-relaxed steps left every column
+/// measured as quiet as plain steps or quieter (docs/SOLVER.md, "Over-relaxed steps").
+pub const OVER_RELAXED_CAP: u32 = 3;
+
 /// The iterative density constraint solver.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -253,7 +264,8 @@ pub struct SolverParams {
     /// in faster than a half and a full step: the default fountain meets its `target_error` at 2 substeps in 2
     /// corrections where plain steps run to the cap of 4 (docs/SOLVER.md, "Over-relaxed
     /// steps"). It does not change what a converged solve reaches, but a solve stopped
-    /// early keeps the ω step's overshoot, so `1` is the default.
+    /// early keeps the ω step's overshoot, so `1` is the default. A cap of 2 takes plain
+    /// steps whatever this says ([`OVER_RELAXED_CAP`]).
     pub over_relaxation: f32,
 }
 

@@ -9,7 +9,9 @@ use rayon::prelude::*;
 
 use super::fountain::unit_random;
 use super::grid::{BLOCK, NeighbourBlock};
-use super::params::{EffectRate, S_CORR_REFERENCE_DT, S_CORR_REFERENCE_H, XSPH_REFERENCE_DT};
+use super::params::{
+    EffectRate, OVER_RELAXED_CAP, S_CORR_REFERENCE_DT, S_CORR_REFERENCE_H, XSPH_REFERENCE_DT,
+};
 use super::simd::Sums;
 use super::simd::{self, Path};
 use super::sleep::{Sleep, asleep};
@@ -360,11 +362,17 @@ impl World {
     /// every other one a half step: alone, an ω step would amplify the modes above `2/ω`,
     /// and the pair `(1 − μ/2)(1 − ωμ)` stays within ±1 over the whole spectrum while it
     /// shrinks the smooth modes, which carry the water's weight, faster than a half and a
-    /// full step (docs/SOLVER.md, "Over-relaxed steps").
+    /// full step (docs/SOLVER.md, "Over-relaxed steps"). Only a cap that holds two pairs
+    /// takes them ([`OVER_RELAXED_CAP`]): a solve capped after the first one leaves
+    /// compressed water with the pair's overshoot, and deep water churns.
     fn solve_density(&mut self) -> u32 {
         let cap = self.params.solver.iterations;
         let target = self.params.solver.target_error;
-        let omega = self.params.solver.over_relaxation;
+        let omega = if cap >= OVER_RELAXED_CAP {
+            self.params.solver.over_relaxation
+        } else {
+            1.0
+        };
         let mut done = 0;
         while done < cap {
             let tensile = done == 0 && self.params.tensile.enabled;
