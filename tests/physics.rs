@@ -121,6 +121,41 @@ fn squeezed_water_shows_in_the_diagnostics() {
     assert_ne!(d.health().0, Health::Ok, "{d:?}");
 }
 
+#[test]
+fn water_faster_than_any_fall_shows_as_a_blow_up() {
+    // An 8 m resting column at 2 substeps and the default 4 plain iterations blows up
+    // (docs/SOLVER.md, "A cap of 2 takes plain steps"), and the CFL planner takes up to
+    // 39 substeps, so no velocity reaches its cap: the only sign is water far faster
+    // than a fall across the basin can make it, 72 m/s against 13 m/s by step 163.
+    let mut s = column_scene();
+    s.fluid.blocks[0].max[2] = 8.0;
+    s.basin.max[2] = 9.0;
+    s.time.substeps = 2;
+    let mut world = World::new(s).unwrap();
+    let fall = world.diagnostics().fall_speed;
+    assert!((13.0..13.6).contains(&fall), "fall speed {fall} m/s");
+    let mut blew_up = None;
+    for _ in 0..240 {
+        let d = world.step();
+        assert_eq!(d.clamped, 0, "{d:?}");
+        if let (Health::Blowup, why) = d.health() {
+            blew_up = Some((d.step, why));
+            break;
+        }
+    }
+    let (step, why) = blew_up.expect("the column's blow-up went unseen");
+    assert!(why.contains("making energy"), "step {step}: {why}");
+    // The same column at the shipped 4 substeps stays at rest and healthy.
+    let mut s = column_scene();
+    s.fluid.blocks[0].max[2] = 8.0;
+    s.basin.max[2] = 9.0;
+    let mut world = World::new(s).unwrap();
+    for _ in 0..240 {
+        let d = world.step();
+        assert_eq!(d.health().0, Health::Ok, "{:?}", d.health());
+    }
+}
+
 fn check_jet(speed: f32, iterations: u32, substeps: u32) {
     check_jet_at(speed, iterations, substeps, EffectRate::Substep);
 }

@@ -37,7 +37,8 @@ float32 volume
 # Solver substeps the step took (more than configured where the CFL limit split it).
 uint32 substeps
 # Health of the solve: HEALTH_WARN when displacements were cut or density passed 1.5 rho0,
-# HEALTH_ERROR on a blow-up (velocities clamped at the substep cap, or density beyond 3 rho0).
+# HEALTH_ERROR on a blow-up (velocities clamped at the substep cap, water more than 4 times as
+# fast as a fall across the basin and the pump allow, or density beyond 3 rho0).
 uint8 HEALTH_OK=0
 uint8 HEALTH_WARN=1
 uint8 HEALTH_ERROR=2

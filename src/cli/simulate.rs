@@ -82,7 +82,8 @@ pub struct SimulateArgs {
     #[command(flatten)]
     pub record: RecordArgs,
     /// Exit with an error (status 1) if any step blew up: velocities clamped at the
-    /// substep cap's speed limit, or a density beyond 3 ρ0 (without it: a warning).
+    /// substep cap's speed limit, water more than 4 times as fast as a fall across the
+    /// basin and the pump allow, or a density beyond 3 ρ0 (without it: a warning).
     #[arg(long)]
     pub strict: bool,
 }

@@ -97,6 +97,12 @@ pub struct StepDiagnostics {
     pub limited: u32,
     /// The speed velocities were clamped to in this step, m/s (0: no clamping).
     pub speed_limit: f32,
+    /// The speed the scene's energy can give water, m/s: a fall across the basin (its
+    /// diagonal, under the scene's gravity) on top of the pump's top speed,
+    /// `√(2 |g| L + v_pump²)`, and at least a kernel radius a step. Water more than
+    /// [`BLOWUP_SPEED_RATIO`] times as fast is driven by the solve, not by the physics
+    /// (0: not known, as for diagnostics read back from a recording).
+    pub fall_speed: f32,
     /// Mean signed density error, `mean(ρ/ρ0 − 1)`, %: negative where water is spread
     /// (a free surface, spray), positive where it is squeezed; unlike
     /// [`mean_error`](Self::mean_error) it cannot hide a deficit.
@@ -123,8 +129,9 @@ pub enum Health {
     /// The CFL limit cut displacements, or the water is squeezed beyond
     /// [`WARN_DENSITY_RATIO`]·ρ0 somewhere.
     Warn,
-    /// A blow-up: velocities clamped at the substep cap's speed limit, or a density
-    /// beyond [`BLOWUP_DENSITY_RATIO`]·ρ0.
+    /// A blow-up: velocities clamped at the substep cap's speed limit, water more than
+    /// [`BLOWUP_SPEED_RATIO`] times as fast as [`StepDiagnostics::fall_speed`], or a
+    /// density beyond [`BLOWUP_DENSITY_RATIO`]·ρ0.
     Blowup,
 }
 
@@ -133,6 +140,14 @@ pub enum Health {
 pub const WARN_DENSITY_RATIO: f32 = 1.5;
 /// A density this many times ρ0 means the solve has lost the water.
 pub const BLOWUP_DENSITY_RATIO: f32 = 3.0;
+
+/// Water this many times as fast as [`StepDiagnostics::fall_speed`] has taken energy
+/// the scene never gave it: the solve is making it (an 8 m column at 2 substeps reached
+/// 88 m/s against a fall speed of 13 m/s, with no velocity at the CFL cap: docs/SOLVER.md,
+/// "A cap of 2 takes plain steps"). Four times (16 times the energy), because pressure
+/// passes a splash's tip more than its own share: the falling cube's splash reaches 1.7
+/// times its basin's fall speed (28 against 16 m/s), 2.8 times the speed of its impact.
+pub const BLOWUP_SPEED_RATIO: f32 = 4.0;
 
 impl StepDiagnostics {
     /// The step's health and, unless it is [`Health::Ok`], why, in words.
@@ -144,6 +159,15 @@ impl StepDiagnostics {
                 format!(
                     "{} particle velocities clamped at the substep cap's {:.1} m/s: the step cannot hold its fastest water",
                     self.clamped, self.speed_limit
+                ),
+            );
+        }
+        if self.fall_speed > 0.0 && self.max_speed > BLOWUP_SPEED_RATIO * self.fall_speed {
+            return (
+                Health::Blowup,
+                format!(
+                    "the fastest water at {:.1} m/s, more than {BLOWUP_SPEED_RATIO} times the {:.1} m/s a fall across the basin and the pump can give it: the solve is making energy",
+                    self.max_speed, self.fall_speed
                 ),
             );
         }
@@ -166,5 +190,27 @@ impl StepDiagnostics {
             );
         }
         (Health::Ok, String::new())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn water_faster_than_its_fall_speed_allows_is_a_blow_up_where_that_speed_is_known() {
+        let d = StepDiagnostics {
+            rest_density: 1000.0,
+            max_density: 1000.0,
+            max_speed: 60.0,
+            fall_speed: 13.0,
+            ..Default::default()
+        };
+        assert_eq!(d.health().0, Health::Blowup);
+        // Within the ratio, or read back from a recording that does not carry it: not.
+        for fall_speed in [15.5, 0.0] {
+            let d = StepDiagnostics { fall_speed, ..d };
+            assert_eq!(d.health(), (Health::Ok, String::new()), "{fall_speed}");
+        }
     }
 }

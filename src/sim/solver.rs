@@ -132,6 +132,18 @@ impl World {
         &self.last
     }
 
+    /// [`StepDiagnostics::fall_speed`]: what a fall across the basin and the pump's top
+    /// speed can give water, and at least a kernel radius a step.
+    fn fall_speed(&self) -> f32 {
+        let b = &self.params.basin;
+        let across = (Vec3A::from(b.max) - Vec3A::from(b.min)).length();
+        let mut v2 = 2.0 * self.derived.gravity.length() * across;
+        if self.derived.faucet.is_some() {
+            v2 += (self.pump.speed + self.pump.jitter).powi(2);
+        }
+        v2.sqrt().max(self.derived.kernels.h / self.params.time.dt)
+    }
+
     /// The substeps the next step takes: `max(substeps, ⌈v·dt / (max_cfl·h)⌉)`, capped at
     /// `max_substeps`, with a speed limit beyond the cap. `v` bounds what a particle can
     /// reach during the step: the fastest particle now (the last step's statistics, so
@@ -771,6 +783,7 @@ impl World {
             clamped: 0,
             limited: 0,
             speed_limit: 0.0,
+            fall_speed: self.fall_speed(),
             signed_error: 100.0 * mean(sum_signed),
             volume: 0.0,
             asleep: self.sleep.as_ref().map_or(0, Sleep::count),
