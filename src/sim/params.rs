@@ -235,8 +235,9 @@ pub const MAX_OVER_RELAXATION: f32 = 1.5;
 /// after its first pair leaves deep water compressed, and there the pair's overshoot grew:
 /// a 4 m resting column at 2 substeps blew up to 28 kJ by 8 s at ω = 1.45, a 2 m one
 /// churned at 30–100 J from 8 s on, and even ω = 1.2 kept the 4 m one stirred at 9 J,
-/// where plain steps bring both to rest. From a cap of 3 on, the over-relaxed steps left every column
-/// measured as quiet as plain steps or quieter (docs/SOLVER.md, "Over-relaxed steps").
+/// where plain steps bring both to rest. From a cap of 3 on, the over-relaxed steps left
+/// every column measured as quiet as plain steps or quieter (docs/SOLVER.md, "A cap of 2
+/// takes plain steps").
 pub const OVER_RELAXED_CAP: u32 = 3;
 
 /// The iterative density constraint solver.

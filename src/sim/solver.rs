@@ -374,9 +374,9 @@ impl World {
     /// every other one a half step: alone, an ω step would amplify the modes above `2/ω`,
     /// and the pair `(1 − μ/2)(1 − ωμ)` stays within ±1 over the whole spectrum while it
     /// shrinks the smooth modes, which carry the water's weight, faster than a half and a
-    /// full step (docs/SOLVER.md, "Over-relaxed steps"). Only a cap that holds two pairs
-    /// takes them ([`OVER_RELAXED_CAP`]): a solve capped after the first one leaves
-    /// compressed water with the pair's overshoot, and deep water churns.
+    /// full step (docs/SOLVER.md, "Over-relaxed steps"). Only a cap of at least
+    /// [`OVER_RELAXED_CAP`] takes them: a solve that a cap of 2 stops after the first pair
+    /// leaves deep water compressed with the pair's overshoot, and it churns.
     fn solve_density(&mut self) -> u32 {
         let cap = self.params.solver.iterations;
         let target = self.params.solver.target_error;
