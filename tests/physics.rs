@@ -2,7 +2,7 @@
 //! finer run of itself (docs/PHYSICS.md, "Checked against physics").
 
 use fountain::physics::{
-    Resolution, column_scene, dam_break, dam_break_scene, energy_history,
+    Energy, Resolution, column_scene, dam_break, dam_break_scene, energy_history,
     frictionless_dam_break_scene, jet_apex, jet_frames, jet_scene, nearest_neighbour_percentile,
     resting_column,
 };
@@ -127,9 +127,7 @@ fn water_faster_than_any_fall_shows_as_a_blow_up() {
     // (docs/SOLVER.md, "A cap of 2 takes plain steps"), and the CFL planner takes up to
     // 39 substeps, so no velocity reaches its cap: the only sign is water far faster
     // than a fall across the basin can make it, 72 m/s against 13 m/s by step 163.
-    let mut s = column_scene();
-    s.fluid.blocks[0].max[2] = 8.0;
-    s.basin.max[2] = 9.0;
+    let mut s = deep_column(8.0);
     s.time.substeps = 2;
     let mut world = World::new(s).unwrap();
     let fall = world.diagnostics().fall_speed;
@@ -146,14 +144,19 @@ fn water_faster_than_any_fall_shows_as_a_blow_up() {
     let (step, why) = blew_up.expect("the column's blow-up went unseen");
     assert!(why.contains("making energy"), "step {step}: {why}");
     // The same column at the shipped 4 substeps stays at rest and healthy.
-    let mut s = column_scene();
-    s.fluid.blocks[0].max[2] = 8.0;
-    s.basin.max[2] = 9.0;
-    let mut world = World::new(s).unwrap();
+    let mut world = World::new(deep_column(8.0)).unwrap();
     for _ in 0..240 {
         let d = world.step();
         assert_eq!(d.health().0, Health::Ok, "{:?}", d.health());
     }
+}
+
+/// [`column_scene`] `depth` m deep, in a box 1 m taller.
+fn deep_column(depth: f32) -> SceneParams {
+    let mut s = column_scene();
+    s.fluid.blocks[0].max[2] = depth;
+    s.basin.max[2] = depth + 1.0;
+    s
 }
 
 fn check_jet(speed: f32, iterations: u32, substeps: u32) {
@@ -495,6 +498,19 @@ fn energy_never_grows(scene: SceneParams) {
     assert!(fastest > 0.5 * released, "{fastest} J of {released} J");
 }
 
+/// Every frame of `history` moves on no more kinetic energy than the potential energy
+/// the water released since the first.
+fn assert_no_energy_created(history: &[Energy], what: &str) {
+    for (k, e) in history.iter().enumerate() {
+        let released = history[0].potential - e.potential;
+        assert!(
+            e.kinetic <= released.max(0.0) + 1e-6,
+            "{what}, frame {k}: kinetic {:.3} J, potential released {released:.3} J",
+            e.kinetic
+        );
+    }
+}
+
 #[test]
 fn a_fine_box_runs_without_creating_energy() {
     // Spacing 0.02: 3,000 particles in a 0.6 × 0.3 × 0.5 m box. Unscaled, s_corr drove
@@ -515,15 +531,7 @@ fn a_fine_box_runs_without_creating_energy() {
         .iter()
         .map(|e| history[0].potential - e.potential)
         .fold(0.0, f64::max);
-    for (k, e) in history.iter().enumerate() {
-        let lost_height = history[0].potential - e.potential;
-        assert!(
-            e.kinetic <= lost_height.max(0.0) + 1e-6,
-            "frame {k}: kinetic {:.3} J, potential released {:.3} J",
-            e.kinetic,
-            lost_height
-        );
-    }
+    assert_no_energy_created(&history, "spacing 0.02");
     assert!(released > 0.0);
     let mut world = World::new(scene).unwrap();
     for _ in 0..90 {
@@ -640,24 +648,16 @@ fn a_solve_capped_after_its_first_over_relaxed_pair_leaves_deep_water_at_rest() 
     // A cap of 2 stops the solve after the pair (½, ω) while deep water is still
     // compressed, and there the pair's overshoot grew: a 4 m column at 2 substeps blew up
     // to 28 kJ by 8 s at ω = 1.45, where plain steps bring it to rest. So a cap below
-    // `OVER_RELAXED_CAP` takes plain steps (docs/SOLVER.md, "Over-relaxed steps").
+    // `OVER_RELAXED_CAP` takes plain steps (docs/SOLVER.md, "A cap of 2 takes plain
+    // steps").
     for omega in [shipped_over_relaxation(), 1.5] {
-        let mut s = fountain::physics::column_scene();
-        s.fluid.blocks[0].max[2] = 4.0;
-        s.basin.max[2] = 5.0;
+        let mut s = deep_column(4.0);
         s.time.substeps = 2;
         s.solver.iterations = 2;
         s.solver.over_relaxation = omega;
         let history = energy_history(s, 480).unwrap();
         // Energy is not created: the water moves on what it lost in height, no more ...
-        for (k, e) in history.iter().enumerate() {
-            let released = history[0].potential - e.potential;
-            assert!(
-                e.kinetic <= released.max(0.0) + 1e-6,
-                "ω = {omega}, frame {k}: kinetic {:.1} J, potential released {released:.1} J",
-                e.kinetic
-            );
-        }
+        assert_no_energy_created(&history, &format!("ω = {omega}"));
         // ... and once it has settled, it stays at rest.
         let largest = history.iter().map(|e| e.kinetic).fold(0.0, f64::max);
         let last = history.last().unwrap().kinetic;

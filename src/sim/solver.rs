@@ -137,11 +137,17 @@ impl World {
     fn fall_speed(&self) -> f32 {
         let b = &self.params.basin;
         let across = (Vec3A::from(b.max) - Vec3A::from(b.min)).length();
-        let mut v2 = 2.0 * self.derived.gravity.length() * across;
-        if self.derived.faucet.is_some() {
-            v2 += (self.pump.speed + self.pump.jitter).powi(2);
-        }
-        v2.sqrt().max(self.derived.kernels.h / self.params.time.dt)
+        let pump = self.pump_top_speed().unwrap_or(0.0);
+        (2.0 * self.derived.gravity.length() * across + pump * pump)
+            .sqrt()
+            .max(self.derived.kernels.h / self.params.time.dt)
+    }
+
+    /// The fastest the pump can send water out of the faucet, m/s (`None`: no faucet).
+    fn pump_top_speed(&self) -> Option<f32> {
+        self.derived
+            .faucet
+            .map(|_| self.pump.speed + self.pump.jitter)
     }
 
     /// The substeps the next step takes: `max(substeps, ⌈v·dt / (max_cfl·h)⌉)`, capped at
@@ -158,8 +164,8 @@ impl World {
             return fixed;
         }
         let mut v = self.last.max_speed;
-        if self.derived.faucet.is_some() {
-            v = v.max(self.pump.speed + self.pump.jitter);
+        if let Some(pump) = self.pump_top_speed() {
+            v = v.max(pump);
         }
         v += self.derived.gravity.length() * t.dt;
         let reach = t.max_cfl * self.derived.kernels.h;
