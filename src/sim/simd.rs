@@ -8,8 +8,12 @@
 //!
 //! The lane loops are bound by throughput, not latency: two particles' chunks
 //! interleaved, and an estimated reciprocal square root (one Newton step) in place of the
-//! exact root and division, were each no faster (measured 2026-12-17); the gathers and
-//! the half-empty last chunk of each list are what they spend. The portable loops, which
+//! exact root and division, were each no faster (measured 2026-12-17); the neighbours'
+//! loads and the half-empty last chunk of each list are what they spend. Both paths
+//! load a neighbour's position or velocity with one 16-byte load and transpose the
+//! lanes in registers rather than gather x, y and z: 1.06× on the fountain and
+//! 1.3–1.5× on the falling cube for the AVX-512 lanes on a Zen 4 (2026-12-25), 1.44× on
+//! the cube for the AVX2 ones on a Zen 3 (docs/SOLVER.md, "Lanes and threads"). The portable loops, which
 //! the compiler does not vectorise across neighbours, take about twice as long as the
 //! AVX-512 ones (docs/SOLVER.md, "Lanes and threads", has the AVX2 lanes' figures).
 //!
@@ -662,43 +666,52 @@ pub(crate) trait StagedScan: Copy + Send + Sync {
     fn scan(self, stage: &Stage, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>);
 }
 
+/// Element `chunk[k]` of `arr` as a vector register, or zeros where `chunk` has no lane
+/// `k` or its index is past `arr` (a dead lane, never summed): what both lane paths load
+/// a neighbour's position or velocity with.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn element(arr: &[Vec3A], chunk: &[u32], k: usize) -> std::arch::x86_64::__m128 {
+    let v = chunk.get(k).and_then(|&j| arr.get(j as usize));
+    v.copied().unwrap_or(Vec3A::ZERO).into()
+}
+
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512 {
     //! The AVX-512F lane loops and the pieces they share. Callers must have checked
     //! [`super::Path::Avx512`].
 
-    use super::{Correction, CurlSums, LambdaSums};
+    use super::{Correction, CurlSums, LambdaSums, element};
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
-    /// Gathers x, y, z of the `mask` lanes' elements of a `Vec3A` array.
-    ///
-    /// # Safety
-    /// Every live index must address an element of the array at `base`.
+    /// x, y and z of the elements `chunk[..16]` of `arr`, dead lanes as [`element`]:
+    /// sixteen 16-byte loads and a 4 × 4 transpose in each quarter, in place of three
+    /// gathers.
     #[inline]
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn gather_xyz(
-        base: *const f32,
-        idx: __m512i,
-        mask: __mmask16,
-    ) -> (__m512, __m512, __m512) {
-        // A Vec3A is four f32: element j's x is at float offset 4j.
-        let off = _mm512_slli_epi32::<2>(idx);
-        let zero = _mm512_setzero_ps();
-        // SAFETY: the caller's contract.
-        unsafe {
-            (
-                _mm512_mask_i32gather_ps::<4>(zero, mask, off, base),
-                _mm512_mask_i32gather_ps::<4>(zero, mask, off, base.add(1)),
-                _mm512_mask_i32gather_ps::<4>(zero, mask, off, base.add(2)),
-            )
-        }
+    pub fn load_xyz(arr: &[Vec3A], chunk: &[u32]) -> (__m512, __m512, __m512) {
+        let quad = |m: usize| {
+            let v = _mm512_castps128_ps512(element(arr, chunk, m));
+            let v = _mm512_insertf32x4::<1>(v, element(arr, chunk, m + 4));
+            let v = _mm512_insertf32x4::<2>(v, element(arr, chunk, m + 8));
+            _mm512_insertf32x4::<3>(v, element(arr, chunk, m + 12))
+        };
+        // t_m = [p_m | p_{m+4} | p_{m+8} | p_{m+12}], each p = (x, y, z, w).
+        let (t0, t1, t2, t3) = (quad(0), quad(1), quad(2), quad(3));
+        let (u0, u1) = (_mm512_unpacklo_ps(t0, t1), _mm512_unpackhi_ps(t0, t1));
+        let (u2, u3) = (_mm512_unpacklo_ps(t2, t3), _mm512_unpackhi_ps(t2, t3));
+        (
+            _mm512_shuffle_ps::<0b01_00_01_00>(u0, u2),
+            _mm512_shuffle_ps::<0b11_10_11_10>(u0, u2),
+            _mm512_shuffle_ps::<0b01_00_01_00>(u1, u3),
+        )
     }
 
     /// Gathers the `mask` lanes' elements of an `f32` array.
     ///
     /// # Safety
-    /// As [`gather_xyz`].
+    /// Every live index must address an element of the array at `base`.
     #[inline]
     #[target_feature(enable = "avx512f")]
     pub unsafe fn gather_f32(base: *const f32, idx: __m512i, mask: __mmask16) -> __m512 {
@@ -803,12 +816,8 @@ pub(crate) mod avx512 {
         #[inline]
         #[target_feature(enable = "avx512f")]
         pub fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__mmask16, __m512i, Delta) {
-            // SAFETY: the mask covers `chunk[..16]` at most; the gather reads only lanes
-            // whose index was checked against `pos.len()`.
-            let (live, idx, (xj, yj, zj)) = unsafe {
-                let (live, idx) = load_indices(chunk, pos.len());
-                (live, idx, gather_xyz(pos.as_ptr() as *const f32, idx, live))
-            };
+            let (live, idx) = load_indices(chunk, pos.len());
+            let (xj, yj, zj) = load_xyz(pos, chunk);
             let (x, y, z) = (
                 _mm512_sub_ps(self.x, xj),
                 _mm512_sub_ps(self.y, yj),
@@ -953,9 +962,8 @@ pub(crate) mod avx512 {
         let (mut ox, mut oy, mut oz) = (zero, zero, zero);
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, idx, d) = l.load(pos, chunk);
-            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
-            let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
+            let (live, _, d) = l.load(pos, chunk);
+            let (vx, vy, vz) = load_xyz(vel, chunk);
             let (f, _, wd) = l.spiky_density(live, &d);
             let (gx, gy, gz) = (
                 _mm512_mul_ps(f, d.x),
@@ -1049,9 +1057,8 @@ pub(crate) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, idx, d) = l.load(pos, chunk);
-            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
-            let (vx, vy, vz) = unsafe { gather_xyz(vel.as_ptr() as *const f32, idx, live) };
+            let (live, _, d) = l.load(pos, chunk);
+            let (vx, vy, vz) = load_xyz(vel, chunk);
             let w = l.poly6(live, &d);
             let (_, _, wd) = l.spiky_density(live, &d);
             ws = _mm512_add_ps(ws, wd);
@@ -1121,24 +1128,16 @@ pub(crate) mod avx2 {
     //! and the scalar loads were as fast as a gather. Callers must have checked
     //! [`super::Path::Avx2`].
 
-    use super::{Correction, CurlSums, LambdaSums};
+    use super::{Correction, CurlSums, LambdaSums, element};
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
     /// Lanes in a group.
     const LANES: usize = 8;
 
-    /// Element `chunk[k]` of `arr` as a vector register, or zeros where `chunk` has no
-    /// lane `k` or its index is past `arr` (a dead lane, never summed).
-    #[inline]
-    fn element(arr: &[Vec3A], chunk: &[u32], k: usize) -> __m128 {
-        let v = chunk.get(k).and_then(|&j| arr.get(j as usize));
-        v.copied().unwrap_or(Vec3A::ZERO).into()
-    }
-
     /// x, y and z of the elements `chunk[..8]` of `arr`, dead lanes as [`element`]: eight
     /// 16-byte loads and a 4 × 4 transpose in each half, in place of three gathers
-    /// (which this path's AMD cores run slowly).
+    /// (which the Zen 3 cores this path was measured on run slowly).
     #[inline]
     #[target_feature(enable = "avx2,fma")]
     pub fn load_xyz(arr: &[Vec3A], chunk: &[u32]) -> (__m256, __m256, __m256) {
