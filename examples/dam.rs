@@ -1,11 +1,12 @@
-//! The dam break point by point: the front's deviation from Martin & Moyce (1952) at
-//! every experimental `T`, for solver settings given as `key=value` arguments
-//! (`spacing`, `iterations`, `substeps`, and the walls' friction `viscosity`), of `config/dam_break.toml` or another scene
-//! (`scene=FILE`, before the others). docs/PHYSICS.md, "What is left".
+//! The dam break point by point: the front's deviation from Martin & Moyce (1952) and
+//! from Koshizuka & Oka (1996) at every experimental `T`, for solver settings given as
+//! `key=value` arguments (`spacing`, `iterations`, `substeps`, and the walls' friction
+//! `viscosity`), of `config/dam_break.toml` or another scene (`scene=FILE`, before the
+//! others). docs/PHYSICS.md, "What is left".
 //! `cargo run --release --example dam -- spacing=0.05 iterations=16`.
 
 use fountain::physics::{Resolution, dam_break};
-use fountain::validation::{MARTIN_MOYCE_N2_2, interpolate};
+use fountain::validation::{KOSHIZUKA_OKA_1996, MARTIN_MOYCE_N2_2, interpolate};
 
 #[path = "common/args.rs"]
 mod args;
@@ -33,11 +34,24 @@ fn main() -> anyhow::Result<()> {
         100.0 * run.max_deviation,
         run.points
     );
-    for &(t, z_exp) in &MARTIN_MOYCE_N2_2 {
-        if let Some(z) = interpolate(&run.series, t) {
+    for (name, experiment) in [
+        ("Martin & Moyce (1952)", &MARTIN_MOYCE_N2_2[..]),
+        ("Koshizuka & Oka (1996)", &KOSHIZUKA_OKA_1996[..]),
+    ] {
+        let devs: Vec<_> = experiment
+            .iter()
+            .filter_map(|&(t, z_exp)| Some((t, interpolate(&run.series, t)?, z_exp)))
+            .collect();
+        let pct = |z: f64, z_exp: f64| 100.0 * (z - z_exp) / z_exp;
+        let mean = devs.iter().map(|&(_, z, e)| pct(z, e)).sum::<f64>() / devs.len().max(1) as f64;
+        println!(
+            "against {name}: mean {mean:+.2} % over {} points",
+            devs.len()
+        );
+        for (t, z, z_exp) in devs {
             println!(
                 "  T {t:.2}: Z {z:.2} against {z_exp:.2} ({:+.1} %)",
-                100.0 * (z - z_exp) / z_exp
+                pct(z, z_exp)
             );
         }
     }

@@ -39,6 +39,28 @@ pub const MARTIN_MOYCE_N2_2: [(f64, f64); 15] = [
     (3.33, 4.11),
 ];
 
+/// Koshizuka, S. & Oka, Y. (1996), "Moving-particle semi-implicit method for
+/// fragmentation of incompressible fluid", Nucl. Sci. Eng. 123, 421–434: their own
+/// experiment, a column `a` = 0.146 m wide and `2a` high released by a gate, its surge
+/// front as `(T, Z)` in the same form as [`MARTIN_MOYCE_N2_2`].
+///
+/// A second experiment of the same column, for how far two experiments agree. These
+/// are the points of the independent digitisation of the paper's figure that PySPH's
+/// dam-break example plots (`pysph/examples/db_exp_data.py`), less its `(0, 1)`: a
+/// digitisation, so each point may be off by a few hundredths in `T` and `Z`. Against
+/// Martin & Moyce interpolated at its `T` it runs 4–6 % ahead up to `T ≈ 1.5` and
+/// 6–9 % behind from `T ≈ 2.3` on (docs/PHYSICS.md, "What is left").
+pub const KOSHIZUKA_OKA_1996: [(f64, f64); 8] = [
+    (0.381, 1.111),
+    (0.769, 1.252),
+    (1.153, 1.505),
+    (1.537, 1.892),
+    (1.935, 2.241),
+    (2.323, 2.615),
+    (2.719, 3.003),
+    (3.096, 3.624),
+];
+
 /// How much of the column's water the surge front leaves out as spray ahead of it, as a
 /// fraction of the column's volume: 0.25 %, three particles of the 1,200 at the default
 /// spacing 0.1. A share of the water, not a count of particles, so that the front is the
@@ -250,8 +272,11 @@ mod tests {
     }
 
     #[test]
-    fn the_experiment_is_monotonic() {
-        for w in MARTIN_MOYCE_N2_2.windows(2) {
+    fn the_experiments_are_monotonic() {
+        for w in MARTIN_MOYCE_N2_2
+            .windows(2)
+            .chain(KOSHIZUKA_OKA_1996.windows(2))
+        {
             assert!(w[1].0 > w[0].0 && w[1].1 > w[0].1);
         }
     }

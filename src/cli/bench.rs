@@ -443,7 +443,9 @@ fn bench_converge(args: BenchConvergeArgs) -> Result<()> {
 }
 
 fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
-    use fountain::validation::{MARTIN_MOYCE_N2_2, rms_deviation, run_dam_break};
+    use fountain::validation::{
+        KOSHIZUKA_OKA_1996, MARTIN_MOYCE_N2_2, rms_deviation, run_dam_break,
+    };
     let scene = fountain::config::load_scene(&args.scene)?.sim;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -462,19 +464,21 @@ fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
         args.scene.display(),
         args.frames
     );
+    let (rms_ko, n_ko) = rms_deviation(&series, &KOSHIZUKA_OKA_1996);
     println!(
-        "{}: {} particles, {} frames; surge front vs Martin & Moyce (1952), n² = 2: RMS ΔZ = {rms:.3} over {n} of {} points; wrote {}",
+        "{}: {} particles, {} frames; surge front vs Martin & Moyce (1952), n² = 2: RMS ΔZ = {rms:.3} over {n} of {} points; vs Koshizuka & Oka (1996): RMS ΔZ = {rms_ko:.3} over {n_ko} of {} points; wrote {}",
         scene.name,
         World::new(scene.clone())?.len(),
         args.frames,
         MARTIN_MOYCE_N2_2.len(),
+        KOSHIZUKA_OKA_1996.len(),
         csv_path.display()
     );
     println!();
     println!(
-        "| iterations | spacing (m) | particles | RMS ΔZ | Z at T≈2 (exp. 2.33 at 1.98) | wall s |"
+        "| iterations | spacing (m) | particles | RMS ΔZ (Martin & Moyce) | RMS ΔZ (Koshizuka & Oka) | Z at T≈2 (exp. 2.33 at 1.98) | wall s |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     let mut variants: Vec<(u32, f32)> = args
         .iterations
         .iter()
@@ -496,8 +500,11 @@ fn bench_dambreak(args: BenchDambreakArgs) -> Result<()> {
         let series = run_dam_break(s, args.frames)?;
         let wall = t0.elapsed().as_secs_f64();
         let (rms, _) = rms_deviation(&series, &MARTIN_MOYCE_N2_2);
+        let (rms_ko, _) = rms_deviation(&series, &KOSHIZUKA_OKA_1996);
         let z2 = fountain::validation::interpolate(&series, 1.98).unwrap_or(f64::NAN);
-        bar.suspend(|| println!("| {it} | {spacing} | {n} | {rms:.3} | {z2:.2} | {wall:.1} |"));
+        bar.suspend(|| {
+            println!("| {it} | {spacing} | {n} | {rms:.3} | {rms_ko:.3} | {z2:.2} | {wall:.1} |")
+        });
         bar.inc(1);
     }
     bar.finish_and_clear();
