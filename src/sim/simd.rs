@@ -681,30 +681,50 @@ pub(crate) mod avx512 {
     //! The AVX-512F lane loops and the pieces they share. Callers must have checked
     //! [`super::Path::Avx512`].
 
-    use super::{Correction, CurlSums, LambdaSums, element};
+    use super::{Correction, CurlSums, LambdaSums};
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
-    /// x, y and z of the elements `chunk[..16]` of `arr`, dead lanes as [`element`]:
+    /// x, y and z of the `live` lanes' elements of a `Vec3A` array, dead lanes 0:
     /// sixteen 16-byte loads and a 4 × 4 transpose in each quarter, in place of three
-    /// gathers.
+    /// gathers. A dead lane loads element 0 and is then zeroed, so the loads need no
+    /// branch.
+    ///
+    /// # Safety
+    /// Every live index must address an element of `arr`.
     #[inline]
     #[target_feature(enable = "avx512f")]
-    pub fn load_xyz(arr: &[Vec3A], chunk: &[u32]) -> (__m512, __m512, __m512) {
+    pub unsafe fn load_xyz(
+        arr: &[Vec3A],
+        live: __mmask16,
+        idx: __m512i,
+    ) -> (__m512, __m512, __m512) {
+        if live == 0 {
+            // Nothing to load, and `arr` may be empty.
+            let zero = _mm512_setzero_ps();
+            return (zero, zero, zero);
+        }
+        let mut at = [0u32; 16];
+        // SAFETY: `at` holds 16 u32.
+        unsafe { _mm512_storeu_si512(at.as_mut_ptr() as *mut __m512i, _mm512_maskz_mov_epi32(live, idx)) };
+        let base = arr.as_ptr() as *const f32;
+        // SAFETY: a live index addresses an element (the contract), a dead one is 0; a
+        // `Vec3A` is 16 bytes, 16-aligned.
+        let e = |k: usize| unsafe { _mm_load_ps(base.add(4 * at[k] as usize)) };
         let quad = |m: usize| {
-            let v = _mm512_castps128_ps512(element(arr, chunk, m));
-            let v = _mm512_insertf32x4::<1>(v, element(arr, chunk, m + 4));
-            let v = _mm512_insertf32x4::<2>(v, element(arr, chunk, m + 8));
-            _mm512_insertf32x4::<3>(v, element(arr, chunk, m + 12))
+            let v = _mm512_castps128_ps512(e(m));
+            let v = _mm512_insertf32x4::<1>(v, e(m + 4));
+            let v = _mm512_insertf32x4::<2>(v, e(m + 8));
+            _mm512_insertf32x4::<3>(v, e(m + 12))
         };
         // t_m = [p_m | p_{m+4} | p_{m+8} | p_{m+12}], each p = (x, y, z, w).
         let (t0, t1, t2, t3) = (quad(0), quad(1), quad(2), quad(3));
         let (u0, u1) = (_mm512_unpacklo_ps(t0, t1), _mm512_unpackhi_ps(t0, t1));
         let (u2, u3) = (_mm512_unpacklo_ps(t2, t3), _mm512_unpackhi_ps(t2, t3));
         (
-            _mm512_shuffle_ps::<0b01_00_01_00>(u0, u2),
-            _mm512_shuffle_ps::<0b11_10_11_10>(u0, u2),
-            _mm512_shuffle_ps::<0b01_00_01_00>(u1, u3),
+            _mm512_maskz_shuffle_ps::<0b01_00_01_00>(live, u0, u2),
+            _mm512_maskz_shuffle_ps::<0b11_10_11_10>(live, u0, u2),
+            _mm512_maskz_shuffle_ps::<0b01_00_01_00>(live, u1, u3),
         )
     }
 
@@ -817,7 +837,8 @@ pub(crate) mod avx512 {
         #[target_feature(enable = "avx512f")]
         pub fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__mmask16, __m512i, Delta) {
             let (live, idx) = load_indices(chunk, pos.len());
-            let (xj, yj, zj) = load_xyz(pos, chunk);
+            // SAFETY: the live lanes' indices were checked against `pos.len()`.
+            let (xj, yj, zj) = unsafe { load_xyz(pos, live, idx) };
             let (x, y, z) = (
                 _mm512_sub_ps(self.x, xj),
                 _mm512_sub_ps(self.y, yj),
@@ -962,8 +983,9 @@ pub(crate) mod avx512 {
         let (mut ox, mut oy, mut oz) = (zero, zero, zero);
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, _, d) = l.load(pos, chunk);
-            let (vx, vy, vz) = load_xyz(vel, chunk);
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
+            let (vx, vy, vz) = unsafe { load_xyz(vel, live, idx) };
             let (f, _, wd) = l.spiky_density(live, &d);
             let (gx, gy, gz) = (
                 _mm512_mul_ps(f, d.x),
@@ -1057,8 +1079,9 @@ pub(crate) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, _, d) = l.load(pos, chunk);
-            let (vx, vy, vz) = load_xyz(vel, chunk);
+            let (live, idx, d) = l.load(pos, chunk);
+            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
+            let (vx, vy, vz) = unsafe { load_xyz(vel, live, idx) };
             let w = l.poly6(live, &d);
             let (_, _, wd) = l.spiky_density(live, &d);
             ws = _mm512_add_ps(ws, wd);
