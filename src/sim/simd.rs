@@ -11,9 +11,9 @@
 //! exact root and division, were each no faster (measured 2026-12-17); the neighbours'
 //! loads and the half-empty last chunk of each list are what they spend. Both paths
 //! load a neighbour's position or velocity with one 16-byte load and transpose the
-//! lanes in registers rather than gather x, y and z: 1.06× on the fountain and
-//! 1.3–1.5× on the falling cube for the AVX-512 lanes on a Zen 4 (2026-12-25), 1.44× on
-//! the cube for the AVX2 ones on a Zen 3 (docs/SOLVER.md, "Lanes and threads"). The portable loops, which
+//! lanes in registers rather than gather x, y and z: on a Zen 4 (2026-12-25) the
+//! AVX-512 lanes' real-time factor on the fountain rose 1.27–1.34×, on a Zen 3 the
+//! AVX2 lanes' solve 1.44× on the cube (docs/SOLVER.md, "Lanes and threads"). The portable loops, which
 //! the compiler does not vectorise across neighbours, take about twice as long as the
 //! AVX-512 ones (docs/SOLVER.md, "Lanes and threads", has the AVX2 lanes' figures).
 //!
@@ -666,16 +666,6 @@ pub(crate) trait StagedScan: Copy + Send + Sync {
     fn scan(self, stage: &Stage, xi: Vec3A, i: usize, h2: f32, out: &mut Vec<u32>);
 }
 
-/// Element `chunk[k]` of `arr` as a vector register, or zeros where `chunk` has no lane
-/// `k` or its index is past `arr` (a dead lane, never summed): what both lane paths load
-/// a neighbour's position or velocity with.
-#[cfg(target_arch = "x86_64")]
-#[inline]
-fn element(arr: &[Vec3A], chunk: &[u32], k: usize) -> std::arch::x86_64::__m128 {
-    let v = chunk.get(k).and_then(|&j| arr.get(j as usize));
-    v.copied().unwrap_or(Vec3A::ZERO).into()
-}
-
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512 {
     //! The AVX-512F lane loops and the pieces they share. Callers must have checked
@@ -706,7 +696,12 @@ pub(crate) mod avx512 {
         }
         let mut at = [0u32; 16];
         // SAFETY: `at` holds 16 u32.
-        unsafe { _mm512_storeu_si512(at.as_mut_ptr() as *mut __m512i, _mm512_maskz_mov_epi32(live, idx)) };
+        unsafe {
+            _mm512_storeu_si512(
+                at.as_mut_ptr() as *mut __m512i,
+                _mm512_maskz_mov_epi32(live, idx),
+            )
+        };
         let base = arr.as_ptr() as *const f32;
         // SAFETY: a live index addresses an element (the contract), a dead one is 0; a
         // `Vec3A` is 16 bytes, 16-aligned.
@@ -1151,12 +1146,20 @@ pub(crate) mod avx2 {
     //! and the scalar loads were as fast as a gather. Callers must have checked
     //! [`super::Path::Avx2`].
 
-    use super::{Correction, CurlSums, LambdaSums, element};
+    use super::{Correction, CurlSums, LambdaSums};
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
     /// Lanes in a group.
     const LANES: usize = 8;
+
+    /// Element `chunk[k]` of `arr` as a vector register, or zeros where `chunk` has no
+    /// lane `k` or its index is past `arr` (a dead lane, never summed).
+    #[inline]
+    fn element(arr: &[Vec3A], chunk: &[u32], k: usize) -> __m128 {
+        let v = chunk.get(k).and_then(|&j| arr.get(j as usize));
+        v.copied().unwrap_or(Vec3A::ZERO).into()
+    }
 
     /// x, y and z of the elements `chunk[..8]` of `arr`, dead lanes as [`element`]: eight
     /// 16-byte loads and a 4 × 4 transpose in each half, in place of three gathers
