@@ -41,8 +41,8 @@ pub const MARTIN_MOYCE_N2_2: [(f64, f64); 15] = [
 
 /// Koshizuka, S. & Oka, Y. (1996), "Moving-particle semi-implicit method for
 /// fragmentation of incompressible fluid", Nucl. Sci. Eng. 123, 421–434: their own
-/// experiment, a column `a` = 0.146 m wide and `2a` high released by a gate, its surge
-/// front as `(T, Z)` in the same form as [`MARTIN_MOYCE_N2_2`].
+/// experiment, a column `a` = 0.146 m wide and `2a` high, its surge front as `(T, Z)`
+/// in the same form as [`MARTIN_MOYCE_N2_2`].
 ///
 /// A second experiment of the same column, for how far two experiments agree. These
 /// are the points of the independent digitisation of the paper's figure that PySPH's

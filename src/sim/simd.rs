@@ -12,10 +12,10 @@
 //! loads and the half-empty last chunk of each list are what they spend. Both paths
 //! load a neighbour's position or velocity with one 16-byte load and transpose the
 //! lanes in registers rather than gather x, y and z: on a Zen 4 (2026-12-25) the
-//! AVX-512 lanes' real-time factor on the fountain rose 1.27–1.34×, on a Zen 3 the
-//! AVX2 lanes' solve 1.44× on the cube (docs/SOLVER.md, "Lanes and threads"). The portable loops, which
-//! the compiler does not vectorise across neighbours, take about twice as long as the
-//! AVX-512 ones (docs/SOLVER.md, "Lanes and threads", has the AVX2 lanes' figures).
+//! AVX-512 lanes' real-time factor on the fountain rose 1.27–1.34× for it, on a Zen 3
+//! the AVX2 lanes' solve 1.44× on the cube. The portable loops, which the compiler does
+//! not vectorise across neighbours, take about twice as long as the AVX-512 ones
+//! (docs/SOLVER.md, "Lanes and threads", has the figures).
 //!
 //! Which path runs is decided once per world from the CPU ([`Path::detect`]); each path
 //! is deterministic on its own (same machine, any thread count), and they agree to
@@ -703,8 +703,9 @@ pub(crate) mod avx512 {
             )
         };
         let base = arr.as_ptr() as *const f32;
-        // SAFETY: a live index addresses an element (the contract), a dead one is 0; a
-        // `Vec3A` is 16 bytes, 16-aligned.
+        // SAFETY: a live index addresses an element (the contract); a dead one is 0,
+        // an element too, since a live lane means `arr` is not empty; a `Vec3A` is 16
+        // bytes, 16-aligned.
         let e = |k: usize| unsafe { _mm_load_ps(base.add(4 * at[k] as usize)) };
         let quad = |m: usize| {
             let v = _mm512_castps128_ps512(e(m));
