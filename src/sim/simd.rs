@@ -675,53 +675,72 @@ pub(crate) mod avx512 {
     use glam::Vec3A;
     use std::arch::x86_64::*;
 
-    /// x, y and z of the `live` lanes' elements of a `Vec3A` array, dead lanes 0:
-    /// sixteen 16-byte loads and a 4 × 4 transpose in each quarter, in place of three
-    /// gathers. A dead lane loads element 0 and is then zeroed, so the loads need no
-    /// branch.
-    ///
-    /// # Safety
-    /// Every live index must address an element of `arr`.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn load_xyz(
-        arr: &[Vec3A],
-        live: __mmask16,
-        idx: __m512i,
-    ) -> (__m512, __m512, __m512) {
-        if live == 0 {
-            // Nothing to load, and `arr` may be empty.
-            let zero = _mm512_setzero_ps();
-            return (zero, zero, zero);
+    /// Up to 16 neighbours of a list: which lanes are live, their indices (for the
+    /// gathers), and the same indices with the dead lanes 0, stored once for every
+    /// array the chunk loads from ([`Chunk::load_xyz`]).
+    pub struct Chunk {
+        /// Lanes whose index is in the chunk and below the arrays' length.
+        pub live: __mmask16,
+        /// The indices, dead lanes as loaded.
+        pub idx: __m512i,
+        /// The live lanes' indices, dead lanes 0.
+        at: [u32; 16],
+    }
+
+    impl Chunk {
+        /// The first 16 (or fewer) indices of `chunk`; those not below `len` are dead.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub fn new(chunk: &[u32], len: usize) -> Self {
+            let (live, idx) = load_indices(chunk, len);
+            let mut at = [0u32; 16];
+            // SAFETY: `at` holds 16 u32.
+            unsafe {
+                _mm512_storeu_si512(
+                    at.as_mut_ptr() as *mut __m512i,
+                    _mm512_maskz_mov_epi32(live, idx),
+                )
+            };
+            Self { live, idx, at }
         }
-        let mut at = [0u32; 16];
-        // SAFETY: `at` holds 16 u32.
-        unsafe {
-            _mm512_storeu_si512(
-                at.as_mut_ptr() as *mut __m512i,
-                _mm512_maskz_mov_epi32(live, idx),
+
+        /// x, y and z of the live lanes' elements of a `Vec3A` array, dead lanes 0:
+        /// sixteen 16-byte loads and a 4 × 4 transpose in each quarter, in place of three
+        /// gathers. A dead lane loads element 0 and is then zeroed, so the loads need no
+        /// branch.
+        ///
+        /// # Safety
+        /// `arr` must be at least as long as the `len` the chunk was checked against.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub unsafe fn load_xyz(&self, arr: &[Vec3A]) -> (__m512, __m512, __m512) {
+            let live = self.live;
+            if live == 0 {
+                // Nothing to load, and `arr` may be empty.
+                let zero = _mm512_setzero_ps();
+                return (zero, zero, zero);
+            }
+            let base = arr.as_ptr() as *const f32;
+            // SAFETY: a live index addresses an element (checked against a length no
+            // more than `arr`'s); a dead one is 0, an element too, since a live lane
+            // means `arr` is not empty; a `Vec3A` is 16 bytes, 16-aligned.
+            let e = |k: usize| unsafe { _mm_load_ps(base.add(4 * self.at[k] as usize)) };
+            let quad = |m: usize| {
+                let v = _mm512_castps128_ps512(e(m));
+                let v = _mm512_insertf32x4::<1>(v, e(m + 4));
+                let v = _mm512_insertf32x4::<2>(v, e(m + 8));
+                _mm512_insertf32x4::<3>(v, e(m + 12))
+            };
+            // t_m = [p_m | p_{m+4} | p_{m+8} | p_{m+12}], each p = (x, y, z, w).
+            let (t0, t1, t2, t3) = (quad(0), quad(1), quad(2), quad(3));
+            let (u0, u1) = (_mm512_unpacklo_ps(t0, t1), _mm512_unpackhi_ps(t0, t1));
+            let (u2, u3) = (_mm512_unpacklo_ps(t2, t3), _mm512_unpackhi_ps(t2, t3));
+            (
+                _mm512_maskz_shuffle_ps::<0b01_00_01_00>(live, u0, u2),
+                _mm512_maskz_shuffle_ps::<0b11_10_11_10>(live, u0, u2),
+                _mm512_maskz_shuffle_ps::<0b01_00_01_00>(live, u1, u3),
             )
-        };
-        let base = arr.as_ptr() as *const f32;
-        // SAFETY: a live index addresses an element (the contract); a dead one is 0,
-        // an element too, since a live lane means `arr` is not empty; a `Vec3A` is 16
-        // bytes, 16-aligned.
-        let e = |k: usize| unsafe { _mm_load_ps(base.add(4 * at[k] as usize)) };
-        let quad = |m: usize| {
-            let v = _mm512_castps128_ps512(e(m));
-            let v = _mm512_insertf32x4::<1>(v, e(m + 4));
-            let v = _mm512_insertf32x4::<2>(v, e(m + 8));
-            _mm512_insertf32x4::<3>(v, e(m + 12))
-        };
-        // t_m = [p_m | p_{m+4} | p_{m+8} | p_{m+12}], each p = (x, y, z, w).
-        let (t0, t1, t2, t3) = (quad(0), quad(1), quad(2), quad(3));
-        let (u0, u1) = (_mm512_unpacklo_ps(t0, t1), _mm512_unpackhi_ps(t0, t1));
-        let (u2, u3) = (_mm512_unpacklo_ps(t2, t3), _mm512_unpackhi_ps(t2, t3));
-        (
-            _mm512_maskz_shuffle_ps::<0b01_00_01_00>(live, u0, u2),
-            _mm512_maskz_shuffle_ps::<0b11_10_11_10>(live, u0, u2),
-            _mm512_maskz_shuffle_ps::<0b01_00_01_00>(live, u1, u3),
-        )
+        }
     }
 
     /// Gathers the `mask` lanes' elements of an `f32` array.
@@ -826,22 +845,22 @@ pub(crate) mod avx512 {
         }
 
         /// Loads up to 16 neighbour indices and their offsets from particle `i`.
-        /// Returns the live-lane mask, the indices and the offsets. Lanes whose index is
-        /// not below `pos.len()` stay dead (never read): a damaged list cannot reach
+        /// Returns the chunk (live lanes and indices) and the offsets. Lanes whose index
+        /// is not below `pos.len()` stay dead (never read): a damaged list cannot reach
         /// past the array, so the sums need no promise about their indices.
         #[inline]
         #[target_feature(enable = "avx512f")]
-        pub fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (__mmask16, __m512i, Delta) {
-            let (live, idx) = load_indices(chunk, pos.len());
-            // SAFETY: the live lanes' indices were checked against `pos.len()`.
-            let (xj, yj, zj) = unsafe { load_xyz(pos, live, idx) };
+        pub fn load(&self, pos: &[Vec3A], chunk: &[u32]) -> (Chunk, Delta) {
+            let c = Chunk::new(chunk, pos.len());
+            // SAFETY: the chunk was checked against `pos.len()`.
+            let (xj, yj, zj) = unsafe { c.load_xyz(pos) };
             let (x, y, z) = (
                 _mm512_sub_ps(self.x, xj),
                 _mm512_sub_ps(self.y, yj),
                 _mm512_sub_ps(self.z, zj),
             );
             let r2 = _mm512_fmadd_ps(z, z, _mm512_fmadd_ps(y, y, _mm512_mul_ps(x, x)));
-            (live, idx, Delta { x, y, z, r2 })
+            (c, Delta { x, y, z, r2 })
         }
 
         /// `(h² − r²)³` where `r < h`, else 0.
@@ -894,8 +913,8 @@ pub(crate) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut w, mut gx, mut gy, mut gz, mut g2) = (zero, zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, _, d) = l.load(pos, chunk);
-            let (f, hr2, wd) = l.spiky_density(live, &d);
+            let (c, d) = l.load(pos, chunk);
+            let (f, hr2, wd) = l.spiky_density(c.live, &d);
             w = _mm512_add_ps(w, wd);
             gx = _mm512_fmadd_ps(f, d.x, gx);
             gy = _mm512_fmadd_ps(f, d.y, gy);
@@ -931,7 +950,8 @@ pub(crate) mod avx512 {
         let li = _mm512_set1_ps(lambda[i]);
         let (mut px, mut py, mut pz) = (zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, idx, d) = l.load(pos, chunk);
+            let (c, d) = l.load(pos, chunk);
+            let (live, idx) = (c.live, c.idx);
             let (f, _) = l.spiky(live, &d);
             // SAFETY: the live lanes' indices are below `pos.len() ≤ lambda.len()`.
             let lj = unsafe { gather_f32(lambda.as_ptr(), idx, live) };
@@ -979,9 +999,11 @@ pub(crate) mod avx512 {
         let (mut ox, mut oy, mut oz) = (zero, zero, zero);
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, idx, d) = l.load(pos, chunk);
-            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
-            let (vx, vy, vz) = unsafe { load_xyz(vel, live, idx) };
+            let (c, d) = l.load(pos, chunk);
+            let live = c.live;
+            // SAFETY: the chunk was checked against `pos.len()`, and `vel` is as long (the
+            // contract).
+            let (vx, vy, vz) = unsafe { c.load_xyz(vel) };
             let (f, _, wd) = l.spiky_density(live, &d);
             let (gx, gy, gz) = (
                 _mm512_mul_ps(f, d.x),
@@ -1039,7 +1061,8 @@ pub(crate) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut ex, mut ey, mut ez) = (zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, idx, d) = l.load(pos, chunk);
+            let (c, d) = l.load(pos, chunk);
+            let (live, idx) = (c.live, c.idx);
             // SAFETY: `live` lanes index `pos`, and `omega_len` is as long (the contract).
             let wj = unsafe { gather_f32(omega_len.as_ptr(), idx, live) };
             let (f, _) = l.spiky(live, &d);
@@ -1075,9 +1098,11 @@ pub(crate) mod avx512 {
         let zero = _mm512_setzero_ps();
         let (mut ax, mut ay, mut az, mut ws) = (zero, zero, zero, zero);
         for chunk in nbrs.chunks(16) {
-            let (live, idx, d) = l.load(pos, chunk);
-            // SAFETY: `live` lanes index `pos`, and `vel` is as long (the contract).
-            let (vx, vy, vz) = unsafe { load_xyz(vel, live, idx) };
+            let (c, d) = l.load(pos, chunk);
+            let live = c.live;
+            // SAFETY: the chunk was checked against `pos.len()`, and `vel` is as long (the
+            // contract).
+            let (vx, vy, vz) = unsafe { c.load_xyz(vel) };
             let w = l.poly6(live, &d);
             let (_, _, wd) = l.spiky_density(live, &d);
             ws = _mm512_add_ps(ws, wd);
