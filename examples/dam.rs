@@ -6,7 +6,7 @@
 //! `cargo run --release --example dam -- spacing=0.05 iterations=16`.
 
 use fountain::physics::{Resolution, dam_break};
-use fountain::validation::{KOSHIZUKA_OKA_1996, MARTIN_MOYCE_N2_2, interpolate};
+use fountain::validation::{KOSHIZUKA_OKA_1996, MARTIN_MOYCE_N2_2};
 
 #[path = "common/args.rs"]
 mod args;
@@ -38,20 +38,20 @@ fn main() -> anyhow::Result<()> {
         ("Martin & Moyce (1952)", &MARTIN_MOYCE_N2_2[..]),
         ("Koshizuka & Oka (1996)", &KOSHIZUKA_OKA_1996[..]),
     ] {
-        let devs: Vec<_> = experiment
-            .iter()
-            .filter_map(|&(t, z_exp)| Some((t, interpolate(&run.series, t)?, z_exp)))
-            .collect();
-        let pct = |z: f64, z_exp: f64| 100.0 * (z - z_exp) / z_exp;
-        let mean = devs.iter().map(|&(_, z, e)| pct(z, e)).sum::<f64>() / devs.len().max(1) as f64;
+        let devs = run.deviations(experiment);
+        let mean =
+            devs.iter().map(|d| 100.0 * d.relative()).sum::<f64>() / devs.len().max(1) as f64;
         println!(
             "against {name}: mean {mean:+.2} % over {} points",
             devs.len()
         );
-        for (t, z, z_exp) in devs {
+        for d in devs {
             println!(
-                "  T {t:.2}: Z {z:.2} against {z_exp:.2} ({:+.1} %)",
-                pct(z, z_exp)
+                "  T {:.2}: Z {:.2} against {:.2} ({:+.1} %)",
+                d.t,
+                d.z,
+                d.z_exp,
+                100.0 * d.relative()
             );
         }
     }

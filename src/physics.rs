@@ -14,7 +14,7 @@ use glam::Vec3A;
 
 use crate::sim::params::Block;
 use crate::sim::{InvalidParam, SceneParams, World};
-use crate::validation::{Column, MARTIN_MOYCE_N2_2, interpolate};
+use crate::validation::{Column, Deviation, MARTIN_MOYCE_N2_2, deviations};
 
 /// How a run is discretised: the three knobs that buy accuracy with time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -299,7 +299,7 @@ pub fn jet_frames(speed: f32) -> u64 {
 /// What a dam break measured against Martin & Moyce.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DamBreakResult {
-    /// `(T, Z)` after every frame.
+    /// `(T, Z)` after every frame, until the front reaches the far wall.
     pub series: Vec<(f64, f64)>,
     /// The largest relative deviation `|Z − Z_exp| / Z_exp` over the experiment's points
     /// the run covers (while the front is inside the tank).
@@ -308,6 +308,27 @@ pub struct DamBreakResult {
     pub mean_deviation: f64,
     /// How many experimental points were compared.
     pub points: usize,
+    /// The far wall's `Z`, less a particle width: where the front stops being measured.
+    pub z_end: f64,
+}
+
+impl DamBreakResult {
+    /// The front at each point of `experiment` (a table in the form of
+    /// [`MARTIN_MOYCE_N2_2`]) that the run covers while its front is inside the tank:
+    /// what [`Self::mean_deviation`] averages for Martin & Moyce.
+    pub fn deviations(&self, experiment: &[(f64, f64)]) -> Vec<Deviation> {
+        let t_end = self
+            .series
+            .last()
+            .filter(|p| p.1 >= self.z_end)
+            .map_or(f64::INFINITY, |p| p.0);
+        let inside: Vec<(f64, f64)> = experiment
+            .iter()
+            .copied()
+            .filter(|&(t, z_exp)| t <= t_end && z_exp < self.z_end)
+            .collect();
+        deviations(&self.series, &inside)
+    }
 }
 
 /// Runs the dam break of `scene` (its first block is the column) for `frames` frames,
@@ -323,27 +344,22 @@ pub fn dam_break(scene: SceneParams, frames: u64) -> Result<DamBreakResult, Inva
     if let Some(k) = series.iter().position(|p| p.1 >= z_end) {
         series.truncate(k + 1);
     }
-    let t_end = series
-        .iter()
-        .find(|p| p.1 >= z_end)
-        .map_or(f64::INFINITY, |p| p.0);
-    let mut devs = Vec::new();
-    for &(t, z_exp) in &MARTIN_MOYCE_N2_2 {
-        if t > t_end || z_exp >= z_end {
-            continue;
-        }
-        if let Some(z) = interpolate(&series, t) {
-            devs.push((z - z_exp) / z_exp);
-        }
-    }
-    let max_deviation = devs.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-    let mean_deviation = devs.iter().sum::<f64>() / devs.len().max(1) as f64;
-    Ok(DamBreakResult {
+    let mut run = DamBreakResult {
         series,
-        max_deviation,
-        mean_deviation,
-        points: devs.len(),
-    })
+        max_deviation: 0.0,
+        mean_deviation: 0.0,
+        points: 0,
+        z_end,
+    };
+    let devs: Vec<f64> = run
+        .deviations(&MARTIN_MOYCE_N2_2)
+        .iter()
+        .map(Deviation::relative)
+        .collect();
+    run.max_deviation = devs.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+    run.mean_deviation = devs.iter().sum::<f64>() / devs.len().max(1) as f64;
+    run.points = devs.len();
+    Ok(run)
 }
 
 /// One frame's energy, J, with the potential measured from the floor.
@@ -614,6 +630,26 @@ pub fn converge_row(p: &ConvergePoint) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dam_breaks_deviations_stop_at_the_far_wall() {
+        // A front that reaches the far wall (Z = 3) at T = 2: the points after it, and
+        // those beyond the wall, are not the run's to compare.
+        let run = DamBreakResult {
+            series: vec![(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)],
+            max_deviation: 0.0,
+            mean_deviation: 0.0,
+            points: 0,
+            z_end: 3.0,
+        };
+        let d = run.deviations(&[(0.5, 1.25), (1.5, 2.5), (1.9, 3.2), (2.0, 2.9), (2.5, 2.8)]);
+        let t: Vec<f64> = d.iter().map(|d| d.t).collect();
+        assert_eq!(t, [0.5, 1.5, 2.0]);
+        assert_eq!(d[0].relative(), 0.2);
+        // A front still inside the tank when the run ends: every point it covers counts.
+        let inside = DamBreakResult { z_end: 9.0, ..run };
+        assert_eq!(inside.deviations(&[(1.9, 3.2), (2.5, 2.8)]).len(), 1);
+    }
 
     #[test]
     fn the_study_varies_one_knob_at_a_time_from_the_defaults() {

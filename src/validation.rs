@@ -112,12 +112,41 @@ pub fn interpolate(series: &[(f64, f64)], t: f64) -> Option<f64> {
     Some(z0 + (z1 - z0) * (t - t0) / (t1 - t0))
 }
 
+/// A run's front at one of an experiment's points.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Deviation {
+    /// The experiment's `T`.
+    pub t: f64,
+    /// The run's `Z` there, interpolated.
+    pub z: f64,
+    /// The experiment's `Z`.
+    pub z_exp: f64,
+}
+
+impl Deviation {
+    /// `(Z − Z_exp) / Z_exp`: negative where the run lags.
+    pub fn relative(&self) -> f64 {
+        (self.z - self.z_exp) / self.z_exp
+    }
+}
+
+/// `series` at each of `reference`'s points that it covers, in the reference's order.
+pub fn deviations(series: &[(f64, f64)], reference: &[(f64, f64)]) -> Vec<Deviation> {
+    reference
+        .iter()
+        .filter_map(|&(t, z_exp)| {
+            let z = interpolate(series, t)?;
+            Some(Deviation { t, z, z_exp })
+        })
+        .collect()
+}
+
 /// Root-mean-square difference of `series` from `reference`, at the reference's `T`
 /// values that the series covers, and how many it covered.
 pub fn rms_deviation(series: &[(f64, f64)], reference: &[(f64, f64)]) -> (f64, usize) {
-    let diffs: Vec<f64> = reference
+    let diffs: Vec<f64> = deviations(series, reference)
         .iter()
-        .filter_map(|&(t, z)| interpolate(series, t).map(|s| s - z))
+        .map(|d| d.z - d.z_exp)
         .collect();
     if diffs.is_empty() {
         return (f64::NAN, 0);
@@ -269,6 +298,23 @@ mod tests {
         let (rms, n) = rms_deviation(&s, &[(0.5, 1.0), (1.5, 3.0), (9.0, 0.0)]);
         assert_eq!(n, 2);
         assert!((rms - (0.125f64).sqrt()).abs() < 1e-12, "{rms}");
+        let d = deviations(&s, &[(0.5, 1.0), (9.0, 0.0), (1.5, 4.0)]);
+        assert_eq!(
+            d,
+            [
+                Deviation {
+                    t: 0.5,
+                    z: 1.5,
+                    z_exp: 1.0
+                },
+                Deviation {
+                    t: 1.5,
+                    z: 3.0,
+                    z_exp: 4.0
+                },
+            ]
+        );
+        assert_eq!((d[0].relative(), d[1].relative()), (0.5, -0.25));
     }
 
     #[test]
