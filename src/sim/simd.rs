@@ -710,7 +710,8 @@ pub(crate) mod avx512 {
         /// branch.
         ///
         /// # Safety
-        /// `arr` must be at least as long as the `len` the chunk was checked against.
+        /// `arr` must be at least as long as the `len` the chunk was checked against, and
+        /// `live` as [`Chunk::new`] left it.
         #[inline]
         #[target_feature(enable = "avx512f")]
         pub unsafe fn load_xyz(&self, arr: &[Vec3A]) -> (__m512, __m512, __m512) {
