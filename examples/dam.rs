@@ -6,7 +6,7 @@
 //! `cargo run --release --example dam -- spacing=0.05 iterations=16`.
 
 use fountain::physics::{Resolution, dam_break};
-use fountain::validation::{KOSHIZUKA_OKA_1996, MARTIN_MOYCE_N2_2};
+use fountain::validation::{KOSHIZUKA_OKA_1996, MARTIN_MOYCE_N2_2, mean_relative};
 
 #[path = "common/args.rs"]
 mod args;
@@ -39,10 +39,9 @@ fn main() -> anyhow::Result<()> {
         ("Koshizuka & Oka (1996)", &KOSHIZUKA_OKA_1996[..]),
     ] {
         let devs = run.deviations(experiment);
-        let mean =
-            devs.iter().map(|d| 100.0 * d.relative()).sum::<f64>() / devs.len().max(1) as f64;
         println!(
-            "against {name}: mean {mean:+.2} % over {} points",
+            "against {name}: mean {:+.2} % over {} points",
+            100.0 * mean_relative(&devs),
             devs.len()
         );
         for d in devs {

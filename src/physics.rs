@@ -14,7 +14,7 @@ use glam::Vec3A;
 
 use crate::sim::params::Block;
 use crate::sim::{InvalidParam, SceneParams, World};
-use crate::validation::{Column, Deviation, MARTIN_MOYCE_N2_2, deviations};
+use crate::validation::{Column, Deviation, MARTIN_MOYCE_N2_2, deviations, mean_relative};
 
 /// How a run is discretised: the three knobs that buy accuracy with time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -317,18 +317,22 @@ impl DamBreakResult {
     /// [`MARTIN_MOYCE_N2_2`]) that the run covers while its front is inside the tank:
     /// what [`Self::mean_deviation`] averages for Martin & Moyce.
     pub fn deviations(&self, experiment: &[(f64, f64)]) -> Vec<Deviation> {
-        let t_end = self
-            .series
-            .last()
-            .filter(|p| p.1 >= self.z_end)
-            .map_or(f64::INFINITY, |p| p.0);
-        let inside: Vec<(f64, f64)> = experiment
-            .iter()
-            .copied()
-            .filter(|&(t, z_exp)| t <= t_end && z_exp < self.z_end)
-            .collect();
-        deviations(&self.series, &inside)
+        inside_tank(&self.series, self.z_end, experiment)
     }
+}
+
+/// [`DamBreakResult::deviations`] of a `series` cut where the front reached `z_end`.
+fn inside_tank(series: &[(f64, f64)], z_end: f64, experiment: &[(f64, f64)]) -> Vec<Deviation> {
+    let t_end = series
+        .last()
+        .filter(|p| p.1 >= z_end)
+        .map_or(f64::INFINITY, |p| p.0);
+    let inside: Vec<(f64, f64)> = experiment
+        .iter()
+        .copied()
+        .filter(|&(t, z_exp)| t <= t_end && z_exp < z_end)
+        .collect();
+    deviations(series, &inside)
 }
 
 /// Runs the dam break of `scene` (its first block is the column) for `frames` frames,
@@ -344,22 +348,14 @@ pub fn dam_break(scene: SceneParams, frames: u64) -> Result<DamBreakResult, Inva
     if let Some(k) = series.iter().position(|p| p.1 >= z_end) {
         series.truncate(k + 1);
     }
-    let mut run = DamBreakResult {
+    let devs = inside_tank(&series, z_end, &MARTIN_MOYCE_N2_2);
+    Ok(DamBreakResult {
+        max_deviation: devs.iter().fold(0.0f64, |m, d| m.max(d.relative().abs())),
+        mean_deviation: mean_relative(&devs),
+        points: devs.len(),
         series,
-        max_deviation: 0.0,
-        mean_deviation: 0.0,
-        points: 0,
         z_end,
-    };
-    let devs: Vec<f64> = run
-        .deviations(&MARTIN_MOYCE_N2_2)
-        .iter()
-        .map(Deviation::relative)
-        .collect();
-    run.max_deviation = devs.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-    run.mean_deviation = devs.iter().sum::<f64>() / devs.len().max(1) as f64;
-    run.points = devs.len();
-    Ok(run)
+    })
 }
 
 /// One frame's energy, J, with the potential measured from the floor.

@@ -141,6 +141,11 @@ pub fn deviations(series: &[(f64, f64)], reference: &[(f64, f64)]) -> Vec<Deviat
         .collect()
 }
 
+/// The mean of the points' [`Deviation::relative`] (signed; 0 for none).
+pub fn mean_relative(devs: &[Deviation]) -> f64 {
+    devs.iter().map(Deviation::relative).sum::<f64>() / devs.len().max(1) as f64
+}
+
 /// Root-mean-square difference of `series` from `reference`, at the reference's `T`
 /// values that the series covers, and how many it covered.
 pub fn rms_deviation(series: &[(f64, f64)], reference: &[(f64, f64)]) -> (f64, usize) {
@@ -315,6 +320,8 @@ mod tests {
             ]
         );
         assert_eq!((d[0].relative(), d[1].relative()), (0.5, -0.25));
+        assert_eq!(mean_relative(&d), 0.125);
+        assert_eq!(mean_relative(&[]), 0.0);
     }
 
     #[test]
